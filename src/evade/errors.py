@@ -1,0 +1,19 @@
+"""Exception types of the public API."""
+
+from __future__ import annotations
+
+
+class EvadeError(Exception):
+    """Base class of every error ``evade`` raises on purpose."""
+
+
+class ConfigError(EvadeError, ValueError):
+    """A setting, scenario file or argument is invalid.
+
+    The message is one line that names the offending field and the reason.
+    """
+
+    def __init__(self, field: str, reason: str):
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")

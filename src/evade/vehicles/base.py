@@ -1,0 +1,240 @@
+"""The interface between vehicle models and the compiled solver and simulator.
+
+A model is two things:
+
+1. A parameter record: a ``typing.NamedTuple`` of floats and float64 arrays.
+   Its *class* identifies the model inside numba, so the solver compiles one
+   specialisation per model class, inlines the model's kernels, and caches it.
+2. Kernels registered for that class with :func:`register_planning_model` or
+   :func:`register_plant`. Each kernel is a numba ``njit`` function whose first
+   argument is the parameter record.
+
+The compiled solver calls only the generic functions below
+(:func:`model_step`, :func:`model_jacobians`, :func:`model_project`, ...),
+which dispatch on the class of the parameter record at compile time. A new
+vehicle therefore needs no change to the solver: see ``docs`` in the README
+("Adding a vehicle") and :mod:`evade.vehicles.planning` for a complete example.
+
+Planning-model kernels (discrete time, one MPC sample ``dt`` per step):
+
+``step(p, x, u, out)``
+    ``out[:] = f(x, u)``, eq. (1). ``x`` (n,), ``u`` (m,).
+``jacobians(p, x, u, A, B)``
+    ``A[:, :] = df/dx`` (n, n), ``B[:, :] = df/du`` (n, m).
+``project(p, u)``
+    Saturate ``u`` in place onto the admissible input set (eq. 6).
+
+Plant kernels (the simulated vehicle, advanced over one control period):
+
+``advance(p, x, u, wind, out)``
+    ``out[:]`` = plant state one control period after ``x`` with the input
+    ``u`` (in planning-input coordinates) held and the wind ``wind`` (3,) [m/s].
+``output(p, x, y)``
+    ``y[:]`` = the measured state in planning-model coordinates (eq. 2).
+``lift(p, y, x)``
+    ``x[:]`` = a plant state at trim consistent with the planning state ``y``.
+
+Caveat (a numba limitation): the on-disk cache of a solver specialisation is
+keyed by the source of the solver module, not of the model. After editing a
+custom model's kernels, delete the ``__pycache__`` folders (or the
+``NUMBA_CACHE_DIR``) so they are recompiled.
+"""
+
+from __future__ import annotations
+
+from numba.extending import overload
+
+_PLANNING_KERNELS: dict[type, dict] = {}
+_PLANT_KERNELS: dict[type, dict] = {}
+
+_DERIVATIVE_KERNELS: dict[type, dict] = {}
+
+
+def register_planning_model(params_class, *, step, jacobians, project):
+    """Register the compiled kernels of a planning model (see module docstring).
+
+    Parameters
+    ----------
+    params_class : NamedTuple subclass, the model's parameter record type
+    step, jacobians, project : numba njit functions with the signatures above
+    """
+    _check_params_class(params_class)
+    _PLANNING_KERNELS[params_class] = {"step": step, "jacobians": jacobians, "project": project}
+
+
+def register_plant(params_class, *, advance, output, lift):
+    """Register the compiled kernels of a simulation plant (see module docstring)."""
+    _check_params_class(params_class)
+    _PLANT_KERNELS[params_class] = {"advance": advance, "output": output, "lift": lift}
+
+
+def register_continuous_dynamics(params_class, *, derivative):
+    """Register ``derivative(p, x, u, wind, xdot)``: ``xdot[:] = dx/dt`` of a plant.
+
+    Used by the generic integrators of :mod:`evade.vehicles.integrators`.
+    """
+    _check_params_class(params_class)
+    _DERIVATIVE_KERNELS[params_class] = {"derivative": derivative}
+
+
+def _check_params_class(params_class):
+    if not (isinstance(params_class, type) and issubclass(params_class, tuple)
+            and hasattr(params_class, "_fields")):
+        raise TypeError(f"{params_class!r} must be a typing.NamedTuple subclass")
+
+
+def _dispatcher(registry, name):
+    """A generic function whose numba implementation is the registered kernel."""
+
+    def generic(params, *args):
+        raise TypeError(f"{name} is only callable from compiled code")
+
+    generic.__name__ = f"model_{name}"
+
+    @overload(generic)
+    def _resolve(params, *args):
+        kernels = registry.get(getattr(params, "instance_class", None))
+        if kernels is None:
+            return None
+        target = kernels[name]
+
+        def implementation(params, *args):
+            return target(params, *args)
+
+        return implementation
+
+    return generic
+
+
+model_step = _dispatcher(_PLANNING_KERNELS, "step")
+model_jacobians = _dispatcher(_PLANNING_KERNELS, "jacobians")
+model_project = _dispatcher(_PLANNING_KERNELS, "project")
+plant_advance = _dispatcher(_PLANT_KERNELS, "advance")
+plant_output = _dispatcher(_PLANT_KERNELS, "output")
+plant_lift = _dispatcher(_PLANT_KERNELS, "lift")
+plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative")
+
+
+def planning_kernels(params_class) -> dict:
+    """The registered planning kernels of ``params_class`` (KeyError if none)."""
+    return _PLANNING_KERNELS[params_class]
+
+
+def plant_kernels(params_class) -> dict:
+    """The registered plant kernels of ``params_class`` (KeyError if none)."""
+    return _PLANT_KERNELS[params_class]
+
+
+# --- Python-side access to the compiled kernels (for the API and the tests) ---
+
+import numpy as np  # noqa: E402
+
+from .._jit import kernel  # noqa: E402
+
+
+@kernel
+def _call_step(params, x, u, out):
+    model_step(params, x, u, out)
+
+
+@kernel
+def _call_jacobians(params, x, u, A, B):
+    model_jacobians(params, x, u, A, B)
+
+
+@kernel
+def _call_project(params, u):
+    model_project(params, u)
+
+
+@kernel
+def _call_advance(params, x, u, wind, out):
+    plant_advance(params, x, u, wind, out)
+
+
+@kernel
+def _call_output(params, x, y):
+    plant_output(params, x, y)
+
+
+@kernel
+def _call_lift(params, y, x):
+    plant_lift(params, y, x)
+
+
+class VehicleModel:
+    """Base of the Python-side planning models.
+
+    A subclass provides ``params`` (its registered NamedTuple), the names and
+    units of its states and inputs, ``position_index`` and ``velocity_index``
+    (which states hold the position [m] and velocity [m/s]), ``u_min`` and
+    ``u_max`` (a box enclosing the admissible inputs), ``trim(position,
+    velocity)`` and, for the IPOPT reference, ``casadi_step`` and
+    ``casadi_input_constraints``.
+    """
+
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    position_index: tuple[int, int, int] = (0, 1, 2)
+    velocity_index: tuple[int, int, int] = (3, 4, 5)
+    heading_index: int | None = None
+
+    @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_names)
+
+    def step(self, x, u) -> np.ndarray:
+        """``f(x, u)`` (n,) from state ``x`` (n,) and input ``u`` (m,)."""
+        out = np.empty(self.n_states)
+        _call_step(self.params, _vec(x, self.n_states), _vec(u, self.n_inputs), out)
+        return out
+
+    def jacobians(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+        """``(df/dx, df/du)``, shapes (n, n) and (n, m)."""
+        A = np.empty((self.n_states, self.n_states))
+        B = np.empty((self.n_states, self.n_inputs))
+        _call_jacobians(self.params, _vec(x, self.n_states), _vec(u, self.n_inputs), A, B)
+        return A, B
+
+    def project(self, u) -> np.ndarray:
+        """The saturated copy of ``u`` (m,) (eq. 6)."""
+        u = _vec(u, self.n_inputs).copy()
+        _call_project(self.params, u)
+        return u
+
+
+class Plant:
+    """Base of the Python-side simulation plants (see the module docstring)."""
+
+    n_states: int = 0
+    state_names: tuple[str, ...] = ()
+
+    def advance(self, x, u, wind=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """The plant state one control period after ``x`` with input ``u`` held."""
+        out = np.empty(self.n_states)
+        _call_advance(self.params, _vec(x, self.n_states), np.asarray(u, dtype=float),
+                      np.asarray(wind, dtype=float), out)
+        return out
+
+    def output(self, x) -> np.ndarray:
+        """The measured state in planning-model coordinates (eq. 2)."""
+        y = np.empty(self.planning.n_states)
+        _call_output(self.params, _vec(x, self.n_states), y)
+        return y
+
+    def lift(self, y) -> np.ndarray:
+        """A plant state at trim consistent with the planning state ``y``."""
+        x = np.empty(self.n_states)
+        _call_lift(self.params, np.asarray(y, dtype=float), x)
+        return x
+
+
+def _vec(a, n) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"expected a vector of shape ({n},), got {a.shape}")
+    return a

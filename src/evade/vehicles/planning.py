@@ -1,0 +1,206 @@
+"""The planning model: f of eq. (1), the vehicle as the MPC sees it.
+
+An R-50-class rotorcraft at the level the planner needs:
+
+* horizontal acceleration in any direction (rotor-disk tilt), bounded by
+  ``g tan(max_tilt)``, reached through a first-order lag;
+* quadratic horizontal drag, so speed is bounded by the dynamics as well as by
+  the admissible-state penalty S(x);
+* vertical speed commanded directly, first-order response, bounded climb and
+  descent rates;
+* heading independent of the track (a helicopter can fly sideways), driven by
+  a bounded yaw-rate command.
+
+State ``x`` (9,): ``[x, y, z, vx, vy, vz, ax, ay, psi]`` [m, m/s, m/s^2, rad],
+in the ENU frame of :mod:`evade.frames`.
+Input ``u`` (4,): ``[ax_cmd, ay_cmd, vz_cmd, yaw_rate_cmd]`` [m/s^2, m/s, rad/s].
+
+One step of length ``dt`` (explicit Euler for position and velocity, exact
+discretisation of the first-order lags)::
+
+    a'   = a + alpha_a (a_cmd - a),          alpha_a = 1 - exp(-dt / tau_a)
+    v_h' = v_h + dt (a - c_d |v_h| v_h)
+    vz'  = vz + alpha_z (vz_cmd - vz),       alpha_z = 1 - exp(-dt / tau_z)
+    p'   = p + dt v
+    psi' = psi + dt yaw_rate_cmd
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import kernel
+from ..frames import wrap_angle
+from .base import VehicleModel, register_planning_model
+from .r50 import R50, R50Parameters
+
+
+class RotorcraftPlanningParams(NamedTuple):
+    """Compiled-side parameters of :class:`RotorcraftPlanningModel`."""
+
+    dt: float  # s, MPC sample time
+    alpha_accel: float  # 1, lag factor per step of the horizontal acceleration
+    alpha_climb: float  # 1, lag factor per step of the vertical speed
+    drag: float  # 1/m, quadratic horizontal drag per unit mass
+    max_accel: float  # m/s^2, radius of the admissible horizontal acceleration disk
+    max_climb: float  # m/s
+    max_descent: float  # m/s (positive number)
+    max_yaw_rate: float  # rad/s
+
+
+@kernel
+def rotorcraft_step(p, x, u, out):
+    """Eq. (1): ``out = f(x, u)`` for the planning rotorcraft (see module doc)."""
+    vx = x[3]
+    vy = x[4]
+    speed = np.sqrt(vx * vx + vy * vy)
+    out[0] = x[0] + p.dt * vx
+    out[1] = x[1] + p.dt * vy
+    out[2] = x[2] + p.dt * x[5]
+    out[3] = vx + p.dt * (x[6] - p.drag * speed * vx)
+    out[4] = vy + p.dt * (x[7] - p.drag * speed * vy)
+    out[5] = x[5] + p.alpha_climb * (u[2] - x[5])
+    out[6] = x[6] + p.alpha_accel * (u[0] - x[6])
+    out[7] = x[7] + p.alpha_accel * (u[1] - x[7])
+    out[8] = x[8] + p.dt * u[3]
+
+
+@kernel
+def rotorcraft_jacobians(p, x, u, A, B):
+    """``A = df/dx`` (9, 9) and ``B = df/du`` (9, 4) of :func:`rotorcraft_step`."""
+    A[:, :] = 0.0
+    B[:, :] = 0.0
+    for i in range(9):
+        A[i, i] = 1.0
+    A[0, 3] = p.dt
+    A[1, 4] = p.dt
+    A[2, 5] = p.dt
+    vx = x[3]
+    vy = x[4]
+    speed = np.sqrt(vx * vx + vy * vy)
+    # d(|v| v)/dv = |v| I + v v^T / |v|  (zero at v = 0)
+    inv = 1.0 / speed if speed > 1e-12 else 0.0
+    k = p.dt * p.drag
+    A[3, 3] -= k * (speed + vx * vx * inv)
+    A[3, 4] -= k * (vx * vy * inv)
+    A[4, 3] -= k * (vx * vy * inv)
+    A[4, 4] -= k * (speed + vy * vy * inv)
+    A[3, 6] = p.dt
+    A[4, 7] = p.dt
+    A[5, 5] = 1.0 - p.alpha_climb
+    A[6, 6] = 1.0 - p.alpha_accel
+    A[7, 7] = 1.0 - p.alpha_accel
+    B[5, 2] = p.alpha_climb
+    B[6, 0] = p.alpha_accel
+    B[7, 1] = p.alpha_accel
+    B[8, 3] = p.dt
+
+
+@kernel
+def rotorcraft_project(p, u):
+    """Eq. (6): horizontal acceleration onto its disk, the rest onto their boxes."""
+    norm = np.sqrt(u[0] * u[0] + u[1] * u[1])
+    if norm > p.max_accel:
+        scale = p.max_accel / norm
+        u[0] *= scale
+        u[1] *= scale
+    u[2] = min(max(u[2], -p.max_descent), p.max_climb)
+    u[3] = min(max(u[3], -p.max_yaw_rate), p.max_yaw_rate)
+
+
+register_planning_model(
+    RotorcraftPlanningParams,
+    step=rotorcraft_step,
+    jacobians=rotorcraft_jacobians,
+    project=rotorcraft_project,
+)
+
+
+@dataclass(frozen=True)
+class RotorcraftPlanningModel(VehicleModel):
+    """R-50-class planning model (eq. 1) for a sample time ``dt`` [s]."""
+
+    dt: float = 0.04
+    vehicle: R50Parameters = field(default=R50)
+
+    state_names = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "psi")
+    state_units = ("m", "m", "m", "m/s", "m/s", "m/s", "m/s^2", "m/s^2", "rad")
+    input_names = ("ax_cmd", "ay_cmd", "vz_cmd", "yaw_rate_cmd")
+    input_units = ("m/s^2", "m/s^2", "m/s", "rad/s")
+    position_index = (0, 1, 2)
+    velocity_index = (3, 4, 5)
+    heading_index = 8
+
+    @property
+    def params(self) -> RotorcraftPlanningParams:
+        v = self.vehicle
+        return RotorcraftPlanningParams(
+            dt=float(self.dt),
+            alpha_accel=float(1.0 - np.exp(-self.dt / v.accel_time_constant)),
+            alpha_climb=float(1.0 - np.exp(-self.dt / v.climb_time_constant)),
+            drag=float(v.drag_coefficient),
+            max_accel=float(v.max_horizontal_accel),
+            max_climb=float(v.max_climb_rate),
+            max_descent=float(v.max_descent_rate),
+            max_yaw_rate=float(v.max_yaw_rate),
+        )
+
+    @property
+    def u_min(self) -> np.ndarray:
+        v = self.vehicle
+        a = v.max_horizontal_accel
+        return np.array([-a, -a, -v.max_descent_rate, -v.max_yaw_rate])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        v = self.vehicle
+        a = v.max_horizontal_accel
+        return np.array([a, a, v.max_climb_rate, v.max_yaw_rate])
+
+    def trim(self, position, velocity, heading: float | None = None):
+        """Steady flight at ``velocity`` (3,) [m/s] from ``position`` (3,) [m].
+
+        Returns ``(x, u)``: the state (9,) and the input (4,) that hold it.
+        ``heading`` [rad] defaults to the course (the nose along the track).
+        """
+        position = np.asarray(position, dtype=float)
+        velocity = np.asarray(velocity, dtype=float)
+        if heading is None:
+            heading = float(np.arctan2(velocity[1], velocity[0])) if np.hypot(
+                velocity[0], velocity[1]) > 1e-9 else 0.0
+        drag = self.vehicle.drag_coefficient
+        speed = float(np.hypot(velocity[0], velocity[1]))
+        a_h = drag * speed * velocity[:2]
+        x = np.concatenate([position, velocity, a_h, [float(wrap_angle(heading))]])
+        u = np.array([a_h[0], a_h[1], velocity[2], 0.0])
+        return x, u
+
+    def casadi_step(self, x, u):
+        """Eq. (1) written with CasADi symbols (for the IPOPT reference)."""
+        import casadi as ca
+
+        p = self.params
+        speed = ca.sqrt(x[3] ** 2 + x[4] ** 2 + 1e-12)
+        return ca.vertcat(
+            x[0] + p.dt * x[3],
+            x[1] + p.dt * x[4],
+            x[2] + p.dt * x[5],
+            x[3] + p.dt * (x[6] - p.drag * speed * x[3]),
+            x[4] + p.dt * (x[7] - p.drag * speed * x[4]),
+            x[5] + p.alpha_climb * (u[2] - x[5]),
+            x[6] + p.alpha_accel * (u[0] - x[6]),
+            x[7] + p.alpha_accel * (u[1] - x[7]),
+            x[8] + p.dt * u[3],
+        )
+
+    def casadi_input_constraints(self, u):
+        """Admissible inputs as ``(expression, lower, upper)`` rows for IPOPT."""
+        p = self.params
+        return [
+            (u[0] ** 2 + u[1] ** 2, -np.inf, p.max_accel**2),
+            (u[2], -p.max_descent, p.max_climb),
+            (u[3], -p.max_yaw_rate, p.max_yaw_rate),
+        ]
