@@ -1,0 +1,71 @@
+"""The built-in scenarios: the paper's encounters (Fig. 3-6), by name.
+
+Every encounter exists with the 50 m laser profile (plain name) and with the
+100 m vision profile (suffix ``-vision``). The bogey starts well outside the
+sensor's range; the run lasts until 20 s after the unavoided closest approach.
+"""
+
+from __future__ import annotations
+
+from ..errors import ConfigError
+from .scenario import Scenario, scenario_from_dict
+
+_CRUISE = 3.0  # m/s, paper
+_ALTITUDE = 10.0  # m AGL, paper
+
+
+def _encounter(name, description, speed, angle=0.0, horizon=100, profile="laser"):
+    import math
+
+    sensor_range = 50.0 if profile == "laser" else 100.0
+    start_range = sensor_range + 40.0
+    # closing speed of the unavoided geometry, for the duration
+    a = math.radians(angle)
+    closing = math.hypot(_CRUISE + speed * math.cos(a), speed * math.sin(a))
+    duration = min(start_range / max(closing, 0.5) + 20.0, 120.0)
+    return {
+        "name": name, "description": description, "duration_s": round(duration, 2),
+        "host": {"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": 90.0,
+                 "route_length": 600.0},
+        "bogeys": [{"speed": speed, "incident_angle_deg": angle, "offset_m": 0.0,
+                    "start_range_m": start_range}],
+        "sensor": {"profile": profile},
+        "planner": {"horizon": horizon, "dt": 0.04},
+    }
+
+
+def _catalogue() -> dict[str, dict]:
+    entries = {}
+    for profile, suffix in (("laser", ""), ("vision", "-vision")):
+        label = "50 m laser" if profile == "laser" else "100 m vision"
+        entries["head-on" + suffix] = _encounter(
+            "head-on" + suffix, f"Fig. 3: head-on, bogey 10 m/s, N = 100, {label}", 10.0,
+            profile=profile)
+        entries["short-horizon" + suffix] = _encounter(
+            "short-horizon" + suffix, f"Fig. 4: head-on, bogey 10 m/s, N = 20, {label}", 10.0,
+            horizon=20, profile=profile)
+        for speed in (2, 5, 15, 30):
+            entries[f"approach-{speed}{suffix}"] = _encounter(
+                f"approach-{speed}{suffix}", f"Fig. 5: head-on, bogey {speed} m/s, {label}",
+                float(speed), profile=profile)
+        for angle in (45, 90, 135, 180):
+            entries[f"angle-{angle}{suffix}"] = _encounter(
+                f"angle-{angle}{suffix}",
+                f"Fig. 6: incident angle {angle} deg, bogey 10 m/s, {label}", 10.0,
+                angle=float(angle), profile=profile)
+    return entries
+
+
+BUILTIN = _catalogue()
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios."""
+    return list(BUILTIN)
+
+
+def builtin_scenario(name: str) -> Scenario:
+    """The built-in scenario ``name`` (ConfigError if unknown)."""
+    if name not in BUILTIN:
+        raise ConfigError("scenario", f"unknown scenario {name!r}; see `evade scenarios`")
+    return scenario_from_dict(BUILTIN[name])

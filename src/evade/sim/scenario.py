@@ -1,0 +1,204 @@
+"""Scenario files: the validated description of one encounter.
+
+A scenario is a TOML file (or a dict) checked by pydantic: unknown keys,
+missing fields, NaN, negative speeds and impossible bounds are rejected with a
+one-line :class:`~evade.errors.ConfigError` naming the field.
+
+Geometry of a bogey (all at the start of the run, host at the route start):
+
+* ``speed`` [m/s] along a straight line at constant altitude;
+* ``incident_angle_deg``: 0 is head-on; the bogey's velocity is the reverse of
+  the host's course rotated counter-clockwise by this angle (90: it crosses from
+  the host's left; 180: it overtakes from behind);
+* ``offset_m``: horizontal miss distance at the unavoided closest approach,
+  positive when the bogey would pass on the host's left;
+* ``vertical_offset_m``: the bogey's altitude above the host's;
+* ``start_range_m``: the 3-D distance between the two at t = 0.
+
+Angles in files are degrees; the host ``course_deg`` is an aviation course
+(clockwise from north), converted to the ENU frame of :mod:`evade.frames`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..errors import ConfigError
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class HostSpec(_Strict):
+    cruise_speed: Positive = 3.0  # m/s
+    altitude: Finite = 10.0  # m AGL
+    course_deg: Finite = 90.0  # aviation course of the straight leg (90: east)
+    route_length: Positive = 400.0  # m of the straight leg
+    waypoints: list[tuple[Finite, Finite, Finite]] | None = None  # ENU [m]; overrides the leg
+
+    @model_validator(mode="after")
+    def _route(self):
+        if self.waypoints is not None and len(self.waypoints) < 2:
+            raise ValueError("waypoints: a route needs at least two waypoints")
+        return self
+
+
+class BogeySpec(_Strict):
+    speed: NonNegative  # m/s
+    incident_angle_deg: Finite = 0.0
+    offset_m: Finite = 0.0
+    vertical_offset_m: Finite = 0.0
+    start_range_m: Positive = 120.0
+
+    @model_validator(mode="after")
+    def _reachable(self):
+        if math.hypot(self.offset_m, self.vertical_offset_m) >= self.start_range_m:
+            raise ValueError("start_range_m: must exceed the offset at closest approach")
+        return self
+
+
+class SensorSpec(_Strict):
+    profile: Literal["laser", "vision"] = "laser"
+    max_range: Positive | None = None  # m, overrides the profile
+    noise_std: NonNegative = 0.0  # m
+    detection_probability: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 1.0
+
+
+class PlannerSpec(_Strict):
+    horizon: Annotated[int, Field(ge=2, le=1000)] = 100
+    dt: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)] = 0.04  # s
+    prediction: Literal["kalman", "eq9"] = "kalman"
+    proximity: Literal["always", "within"] = "always"
+    proximity_radius: Positive = 20.0  # m, sigma_min when proximity = "within"
+    plan_from: Literal["plan", "measured"] = "plan"
+    max_iterations: Annotated[int, Field(ge=0, le=100000)] = 60
+    tolerance: Positive = 1e-3
+    time_budget_ms: NonNegative = 10.0
+
+
+class SupervisorSpec(_Strict):
+    caution_radius: Positive = 50.0  # sigma_c [m]
+    safety_radius: Positive = 10.0  # sigma_a [m]
+    release_margin: NonNegative = 5.0
+    release_hold: NonNegative = 1.0
+    critical_gain_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
+    tie_tolerance: NonNegative = 1.0
+    tie_accel: NonNegative = 2.0
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.safety_radius >= self.caution_radius:
+            raise ValueError("safety_radius: sigma_a must be below caution_radius sigma_c")
+        return self
+
+
+class PlantSpec(_Strict):
+    kind: Literal["r50", "matched"] = "r50"
+    wind: tuple[Finite, Finite, Finite] = (0.0, 0.0, 0.0)  # m/s ENU
+    substeps: Annotated[int, Field(ge=1, le=1000)] = 10
+
+
+class WeightsSpec(_Strict):
+    """Overrides of :class:`evade.cost.CostWeights` for one mode (see its fields)."""
+
+    position: tuple[NonNegative, NonNegative, NonNegative] | None = None
+    velocity: tuple[NonNegative, NonNegative, NonNegative] | None = None
+    heading: NonNegative | None = None
+    input: tuple[NonNegative, NonNegative, NonNegative, NonNegative] | None = None
+    terminal_factor: NonNegative | None = None
+    speed_limit: Positive | None = None
+    climb_limit: Positive | None = None
+    descent_limit: Positive | None = None
+    altitude_floor: Finite | None = None
+    admissible_weight: NonNegative | None = None
+    proximity_gain: NonNegative | None = None
+    proximity_shape: tuple[Positive, Positive, Positive] | None = None
+    proximity_epsilon: Positive | None = None
+
+    def overrides(self) -> dict:
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class Scenario(_Strict):
+    name: str = "custom"
+    description: str = ""
+    duration_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 30.0
+    collision_radius: Positive = 5.0  # m
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    host: HostSpec = HostSpec()
+    bogeys: list[BogeySpec] = []
+    sensor: SensorSpec = SensorSpec()
+    planner: PlannerSpec = PlannerSpec()
+    supervisor: SupervisorSpec = SupervisorSpec()
+    plant: PlantSpec = PlantSpec()
+    normal_weights: WeightsSpec = WeightsSpec()
+    evasion_weights: WeightsSpec = WeightsSpec()
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.collision_radius >= self.supervisor.caution_radius:
+            raise ValueError("collision_radius: must be below supervisor.caution_radius")
+        return self
+
+    def with_changes(self, **changes) -> Scenario:
+        """A validated copy with top-level or dotted (``"planner.horizon"``) changes."""
+        data = self.model_dump()
+        for key, value in changes.items():
+            target = data
+            parts = key.split(".")
+            for part in parts[:-1]:
+                if part not in target or not isinstance(target[part], dict):
+                    raise ConfigError(key, "unknown scenario field")
+                target = target[part]
+            if parts[-1] not in target:
+                raise ConfigError(key, "unknown scenario field")
+            target[parts[-1]] = value
+        return scenario_from_dict(data)
+
+
+def _describe(error: ValidationError) -> ConfigError:
+    first = error.errors()[0]
+    location = ".".join(str(p) for p in first["loc"]) or "scenario"
+    message = first["msg"]
+    if first["type"] == "extra_forbidden":
+        message = "unknown key"
+    elif first["type"] == "missing":
+        message = "missing required field"
+    elif message.startswith("Value error, "):
+        message = message[len("Value error, "):]
+        field, sep, rest = message.partition(": ")
+        if sep and " " not in field:
+            location = f"{location}.{field}" if location != "scenario" else field
+            message = rest
+    return ConfigError(location, message)
+
+
+def scenario_from_dict(data: dict) -> Scenario:
+    """Validate ``data``; raise :class:`ConfigError` naming the first bad field."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        raise _describe(error) from None
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a TOML scenario file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(str(path), "file not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(str(path), f"not valid TOML ({error})") from None
+    data.setdefault("name", path.stem)
+    return scenario_from_dict(data)

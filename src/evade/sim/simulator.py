@@ -1,0 +1,264 @@
+"""Build the closed loop from a :class:`Scenario`, fly it, return a result object."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control import tracking_gain
+from ..cost import build_cost
+from ..course import straight_route
+from ..frames import heading_from_compass_deg
+from ..optim.kernels import make_workspace
+from ..optim.solver import default_settings, input_scale
+from ..prediction import PREDICT_EQ9, PREDICT_KALMAN
+from ..sensing import sensor_profile
+from ..supervisor import (
+    EVASION_WEIGHTS,
+    MODE_NAMES,
+    NORMAL_WEIGHTS,
+    default_supervisor_params,
+)
+from ..tracking import default_tracker_params, new_track_table
+from ..vehicles.planning import RotorcraftPlanningModel
+from ..vehicles.plant import MatchedPlant, R50Plant
+from .loop import END_REASONS, LoopSettings, ModeCosts, Recorder, Traffic, Vehicle, fly
+from .metrics import RunMetrics, compute_metrics
+from .scenario import Scenario
+
+
+def bogey_initial_states(scenario: Scenario, host_start, course_heading: float):
+    """Start positions (B, 3) [m] and velocities (B, 3) [m/s] of the scenario's bogeys.
+
+    The unavoided host flies its course at cruise speed; each bogey is placed so
+    that, unavoided, it would pass at ``offset_m`` (horizontal, + = host's left)
+    and ``vertical_offset_m`` from the host, ``start_range_m`` away at t = 0.
+    """
+    host_start = np.asarray(host_start, dtype=float)
+    course = np.array([math.cos(course_heading), math.sin(course_heading), 0.0])
+    left = np.array([-course[1], course[0], 0.0])
+    host_velocity = scenario.host.cruise_speed * course
+    starts, velocities = [], []
+    for bogey in scenario.bogeys:
+        angle = math.radians(bogey.incident_angle_deg)
+        reverse = -course
+        direction = np.array([
+            math.cos(angle) * reverse[0] - math.sin(angle) * reverse[1],
+            math.sin(angle) * reverse[0] + math.cos(angle) * reverse[1],
+            0.0,
+        ])
+        velocity = bogey.speed * direction
+        relative = velocity - host_velocity
+        closing = float(np.linalg.norm(relative))
+        if closing < 1e-9:
+            # no relative motion: the bogey simply sits at its offset ahead
+            unit = course
+        else:
+            unit = relative / closing
+        # horizontal miss vector perpendicular to the relative velocity, then height
+        perpendicular = np.array([-unit[1], unit[0], 0.0])
+        if float(perpendicular @ left) < 0:
+            perpendicular = -perpendicular
+        miss = bogey.offset_m * perpendicular + np.array([0.0, 0.0, bogey.vertical_offset_m])
+        along = math.sqrt(bogey.start_range_m**2 - float(miss @ miss))
+        relative_start = miss - along * unit
+        starts.append(host_start + relative_start)
+        velocities.append(velocity)
+    shape = (len(starts), 3)
+    return (np.array(starts, dtype=float).reshape(shape),
+            np.array(velocities, dtype=float).reshape(shape))
+
+
+@dataclass
+class SimulationResult:
+    """Time series and metrics of one closed-loop run.
+
+    Arrays are trimmed to the steps flown. ``host_position`` (S+1, 3) [m] and
+    ``bogey_position`` (S+1, B, 3) [m] are truth; ``plans`` (S, N+1, 3) holds the
+    planned positions when recording was asked for.
+    """
+
+    scenario: Scenario
+    metrics: RunMetrics
+    time: np.ndarray
+    host_position: np.ndarray
+    host_velocity: np.ndarray
+    plant_state: np.ndarray
+    command: np.ndarray
+    planned_input: np.ndarray
+    mode: np.ndarray
+    critical: np.ndarray
+    tie_break: np.ndarray
+    predicted_separation: np.ndarray
+    bogey_position: np.ndarray
+    separation: np.ndarray
+    detected: np.ndarray
+    tracked: np.ndarray
+    course_deviation: np.ndarray
+    iterations: np.ndarray
+    solver_status: np.ndarray
+    plan_cost: np.ndarray
+    solve_time: np.ndarray
+    step_time: np.ndarray
+    route: np.ndarray
+    plans: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def mode_names(self) -> list[str]:
+        return [MODE_NAMES[int(m)] for m in self.mode]
+
+    def to_table(self):
+        """The per-step time series as a ``pyarrow.Table`` (one row per control period)."""
+        import pyarrow as pa
+
+        S = len(self.solve_time)
+        columns = {
+            "time_s": self.time[:S],
+            "x_m": self.host_position[:S, 0], "y_m": self.host_position[:S, 1],
+            "z_m": self.host_position[:S, 2],
+            "vx_m_s": self.host_velocity[:S, 0], "vy_m_s": self.host_velocity[:S, 1],
+            "vz_m_s": self.host_velocity[:S, 2],
+            "mode": np.array(self.mode_names[:S]),
+            "critical": self.critical, "tie_break": self.tie_break,
+            "predicted_separation_m": self.predicted_separation,
+            "course_deviation_m": self.course_deviation[:S],
+            "iterations": self.iterations, "solver_status": self.solver_status,
+            "plan_cost": self.plan_cost, "solve_time_s": self.solve_time,
+            "step_time_s": self.step_time,
+        }
+        for j, name in enumerate(("ax_cmd", "ay_cmd", "vz_cmd", "yaw_rate_cmd")[
+                :self.command.shape[1]]):
+            columns[f"{name}"] = self.command[:, j]
+            columns[f"{name}_planned"] = self.planned_input[:, j]
+        for l in range(self.bogey_position.shape[1]):
+            columns[f"bogey{l}_x_m"] = self.bogey_position[:S, l, 0]
+            columns[f"bogey{l}_y_m"] = self.bogey_position[:S, l, 1]
+            columns[f"bogey{l}_z_m"] = self.bogey_position[:S, l, 2]
+            columns[f"bogey{l}_separation_m"] = self.separation[:S, l]
+            columns[f"bogey{l}_detected"] = self.detected[:, l]
+            columns[f"bogey{l}_tracked"] = self.tracked[:, l]
+        return pa.table(columns)
+
+    def to_dataframe(self):
+        """The time series as a pandas DataFrame (needs pandas installed)."""
+        return self.to_table().to_pandas()
+
+
+def _course(scenario: Scenario):
+    host = scenario.host
+    if host.waypoints is not None:
+        route = np.asarray(host.waypoints, dtype=float)
+        first_leg = route[1] - route[0]
+        heading = math.atan2(first_leg[1], first_leg[0])
+        return route, heading
+    heading = float(heading_from_compass_deg(host.course_deg))
+    return straight_route([0.0, 0.0, host.altitude], heading, host.route_length), heading
+
+
+def build_loop(scenario: Scenario, record_plans: bool = False):
+    """Everything :func:`evade.sim.loop.fly` needs, from a validated scenario."""
+    planner = scenario.planner
+    model = RotorcraftPlanningModel(dt=planner.dt)
+    if scenario.plant.kind == "matched":
+        plant = MatchedPlant(planning=model)
+    else:
+        plant = R50Plant(planning=model, substeps=scenario.plant.substeps)
+    route, heading = _course(scenario)
+    cruise = scenario.host.cruise_speed
+    start_velocity = cruise * (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
+    y0, u0 = model.trim(route[0], start_velocity, heading)
+    gain = tracking_gain(plant, velocity=start_velocity, position=route[0])
+    radius = planner.proximity_radius if planner.proximity == "within" else 0.0
+    normal = NORMAL_WEIGHTS.replace(proximity_radius=radius,
+                                    **scenario.normal_weights.overrides())
+    evasion = EVASION_WEIGHTS.replace(proximity_radius=radius,
+                                      **scenario.evasion_weights.overrides())
+    sup = scenario.supervisor
+    supervisor = default_supervisor_params(
+        caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
+        release_margin=sup.release_margin, release_hold=sup.release_hold,
+        critical_gain_factor=sup.critical_gain_factor, tie_tolerance=sup.tie_tolerance,
+        tie_accel=sup.tie_accel)
+    critical = evasion.replace(proximity_gain=evasion.proximity_gain * sup.critical_gain_factor)
+    costs = ModeCosts(normal=build_cost(model, normal), evasion=build_cost(model, evasion),
+                      critical=build_cost(model, critical))
+    overrides = {"noise_std": scenario.sensor.noise_std,
+                 "detection_probability": scenario.sensor.detection_probability}
+    if scenario.sensor.max_range is not None:
+        overrides["max_range"] = scenario.sensor.max_range
+    sensor = sensor_profile(scenario.sensor.profile, **overrides)
+    tracker = default_tracker_params()
+    if scenario.sensor.noise_std > 0:
+        tracker = tracker._replace(measurement_std=scenario.sensor.noise_std)
+    starts, velocities = bogey_initial_states(scenario, route[0], heading)
+    n_steps = int(round(scenario.duration_s / planner.dt))
+    N = planner.horizon
+    settings = LoopSettings(
+        dt=float(planner.dt), n_steps=n_steps,
+        prediction_mode=PREDICT_KALMAN if planner.prediction == "kalman" else PREDICT_EQ9,
+        plan_from_plan=planner.plan_from == "plan", reset_distance=2.0,
+        collision_radius=float(scenario.collision_radius), seed=int(scenario.seed),
+        stop_at_destination=True)
+    vehicle = Vehicle(planning=model.params, plant=plant.params,
+                      gain=np.ascontiguousarray(gain),
+                      position_index=tuple(model.position_index),
+                      velocity_index=tuple(model.velocity_index),
+                      heading_index=int(model.heading_index))
+    solver = default_settings(max_iterations=planner.max_iterations,
+                              tolerance=planner.tolerance,
+                              time_budget=planner.time_budget_ms * 1e-3)
+    B = len(scenario.bogeys)
+    n, m, n_plant = model.n_states, model.n_inputs, plant.n_states
+    rec = Recorder(
+        time=np.zeros(n_steps + 1), plant_state=np.zeros((n_steps + 1, n_plant)),
+        measured=np.zeros((n_steps + 1, n)), command=np.zeros((n_steps, m)),
+        planned_input=np.zeros((n_steps, m)), mode=np.zeros(n_steps, dtype=np.int8),
+        critical=np.zeros(n_steps, dtype=np.bool_), tie_break=np.zeros(n_steps, dtype=np.bool_),
+        predicted_separation=np.zeros(n_steps), bogey_position=np.zeros((n_steps + 1, B, 3)),
+        separation=np.zeros((n_steps + 1, B)), detected=np.zeros((n_steps, B), dtype=np.bool_),
+        tracked=np.zeros((n_steps, B), dtype=np.bool_), course_deviation=np.zeros(n_steps + 1),
+        iterations=np.zeros(n_steps, dtype=np.int32),
+        solver_status=np.zeros(n_steps, dtype=np.int8), plan_cost=np.zeros(n_steps),
+        solve_time=np.zeros(n_steps), step_time=np.zeros(n_steps),
+        plans=np.zeros((n_steps if record_plans else 0, N + 1, 3)),
+    )
+    return dict(
+        settings=settings, vehicle=vehicle, costs=costs, solver=solver, supervisor=supervisor,
+        sensor=sensor, tracker=tracker, route=np.ascontiguousarray(route),
+        cruise_speed=float(cruise), wind=np.asarray(scenario.plant.wind, dtype=float),
+        traffic=Traffic(start=starts, velocity=velocities), x_plant0=plant.lift(y0),
+        U=np.tile(u0, (N, 1)), work=make_workspace(n, m, N, input_scale(model)),
+        table=new_track_table(B), rec=rec,
+    ), model
+
+
+def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult:
+    """Fly ``scenario`` in closed loop (Fig. 1) and return its time series and metrics."""
+    args, model = build_loop(scenario, record_plans)
+    steps, end = fly(**args)
+    rec = args["rec"]
+    S = int(steps)
+    pi = list(model.position_index)
+    vi = list(model.velocity_index)
+    host = rec.measured[:S + 1][:, pi]
+    metrics = compute_metrics(
+        rec.time[:S + 1], host, rec.bogey_position[:S + 1], rec.course_deviation[:S + 1],
+        rec.command[:S], rec.mode[:S], rec.tie_break[:S], rec.solve_time[:S],
+        rec.iterations[:S], rec.step_time[:S], scenario.collision_radius,
+        END_REASONS[int(end)], scenario.planner.dt)
+    return SimulationResult(
+        scenario=scenario, metrics=metrics, time=rec.time[:S + 1], host_position=host,
+        host_velocity=rec.measured[:S + 1][:, vi], plant_state=rec.plant_state[:S + 1],
+        command=rec.command[:S], planned_input=rec.planned_input[:S], mode=rec.mode[:S],
+        critical=rec.critical[:S], tie_break=rec.tie_break[:S],
+        predicted_separation=rec.predicted_separation[:S],
+        bogey_position=rec.bogey_position[:S + 1], separation=rec.separation[:S + 1],
+        detected=rec.detected[:S], tracked=rec.tracked[:S],
+        course_deviation=rec.course_deviation[:S + 1], iterations=rec.iterations[:S],
+        solver_status=rec.solver_status[:S], plan_cost=rec.plan_cost[:S],
+        solve_time=rec.solve_time[:S], step_time=rec.step_time[:S], route=args["route"],
+        plans=rec.plans[:S] if record_plans else None,
+    )

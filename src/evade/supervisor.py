@@ -1,0 +1,162 @@
+"""The mode supervisor of Fig. 2, its hysteresis, and the head-on tie-break rule.
+
+NORMAL -> EVASION when the predicted separation between the host's planned
+trajectory and any tracked bogey's predicted trajectory falls below sigma_c
+anywhere in the horizon. Inside EVASION a *critical* flag raises the proximity
+gain when the predicted separation falls below sigma_a < sigma_c.
+
+Hysteresis: EVASION is left only after the predicted separation has stayed
+above ``sigma_c + release_margin`` for ``release_hold`` seconds; the critical
+flag clears above ``sigma_a + critical_release_margin``. On leaving, the course
+reference (always on) brings the vehicle back to its route.
+
+Tie-break (right-of-way rule): when EVASION is entered and the predicted
+closest approach lies within ``tie_tolerance`` of the host's course line (an
+exact or near head-on geometry, where the lateral gradient of eq. (8) vanishes
+and a gradient method would only brake into the bogey), the warm start is
+seeded with a turn to the *right* of the course: a lateral acceleration of
+``tie_accel`` until the predicted closest approach. Both aircraft of a
+symmetric encounter running the same rule therefore turn right and pass
+left-to-left, as the rules of the air prescribe, instead of mirroring each other.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ._jit import kernel
+from .cost import CostWeights
+from .vehicles.base import model_project
+
+MODE_NORMAL = 0
+MODE_EVASION = 1
+MODE_NAMES = {MODE_NORMAL: "NORMAL", MODE_EVASION: "EVASION"}
+
+
+class SupervisorParams(NamedTuple):
+    """Thresholds of Fig. 2 [m, s, m/s^2]."""
+
+    caution_radius: float  # sigma_c
+    safety_radius: float  # sigma_a
+    release_margin: float  # m above sigma_c before leaving EVASION
+    release_hold: float  # s the margin must hold
+    critical_release_margin: float  # m above sigma_a before clearing the critical flag
+    critical_gain_factor: float  # proximity gain multiplier below sigma_a
+    tie_tolerance: float  # m, lateral miss below which the geometry counts as a tie
+    tie_accel: float  # m/s^2, lateral acceleration of the right-turn seed
+
+
+def default_supervisor_params(**changes) -> SupervisorParams:
+    """Paper thresholds (sigma_c = 50 m, sigma_a = 10 m) and chosen hysteresis."""
+    values = dict(caution_radius=50.0, safety_radius=10.0, release_margin=5.0,
+                  release_hold=1.0, critical_release_margin=3.0, critical_gain_factor=3.0,
+                  tie_tolerance=1.0, tie_accel=2.0)
+    values.update(changes)
+    return SupervisorParams(**{k: float(v) for k, v in values.items()})
+
+
+# Parameter sets of the two modes (chosen; see the README's parameter table).
+NORMAL_WEIGHTS = CostWeights()
+EVASION_WEIGHTS = CostWeights(
+    position=(0.05, 0.05, 0.2),
+    velocity=(0.2, 0.2, 0.2),
+    heading=0.2,
+    input=(0.02, 0.02, 0.05, 0.05),
+    terminal_factor=10.0,
+    proximity_gain=2000.0,
+)
+
+
+@kernel
+def predicted_separation(plan, position_index, obstacles, valid):
+    """Minimum distance [m] between the planned host positions and the predicted bogeys.
+
+    Returns ``(distance, bogey, step)``; ``distance`` is inf with no valid bogey.
+    """
+    best = np.inf
+    best_bogey = -1
+    best_step = -1
+    steps = min(plan.shape[0], obstacles.shape[1])
+    for l in range(obstacles.shape[0]):
+        if not valid[l]:
+            continue
+        for k in range(steps):
+            dx = plan[k, position_index[0]] - obstacles[l, k, 0]
+            dy = plan[k, position_index[1]] - obstacles[l, k, 1]
+            dz = plan[k, position_index[2]] - obstacles[l, k, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < best:
+                best = d
+                best_bogey = l
+                best_step = k
+    return best, best_bogey, best_step
+
+
+@kernel
+def supervise(params, state, separation, dt):
+    """Advance the mode machine one control period.
+
+    ``state`` (3,) float array, updated in place: ``[mode, critical, clear_time]``,
+    where ``clear_time`` [s] is how long the separation has stayed above the
+    release threshold. ``separation`` [m] is the predicted minimum separation.
+    Returns ``True`` when EVASION was entered at this step.
+    """
+    entered = False
+    if state[0] == MODE_NORMAL:
+        if separation < params.caution_radius:
+            state[0] = MODE_EVASION
+            state[2] = 0.0
+            entered = True
+    else:
+        if separation > params.caution_radius + params.release_margin:
+            state[2] += dt
+            if state[2] >= params.release_hold:
+                state[0] = MODE_NORMAL
+                state[2] = 0.0
+        else:
+            state[2] = 0.0
+    if state[0] == MODE_EVASION and separation < params.safety_radius:
+        state[1] = 1.0
+    elif state[1] == 1.0 and (state[0] == MODE_NORMAL or separation
+                              > params.safety_radius + params.critical_release_margin):
+        state[1] = 0.0
+    return entered
+
+
+@kernel
+def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_index,
+                      obstacles, valid):
+    """Apply the right-of-way rule to the warm start ``U`` (N, m) if the geometry is a tie.
+
+    The lateral direction is taken from the reference course velocity. The
+    seed acts on the first two inputs as a horizontal acceleration (models
+    whose first two inputs are not the horizontal acceleration should set
+    ``tie_accel = 0``). Returns ``True`` when the seed was applied.
+    """
+    distance, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
+    if bogey < 0 or params.tie_accel <= 0.0:
+        return False
+    vx = x_ref[0, velocity_index[0]]
+    vy = x_ref[0, velocity_index[1]]
+    speed = np.sqrt(vx * vx + vy * vy)
+    if speed < 1e-6:
+        vx = plan[0, velocity_index[0]]
+        vy = plan[0, velocity_index[1]]
+        speed = np.sqrt(vx * vx + vy * vy)
+        if speed < 1e-6:
+            return False
+    right_x = vy / speed
+    right_y = -vx / speed
+    # lateral miss of the predicted closest approach, positive to the right
+    lateral = ((obstacles[bogey, step, 0] - plan[step, position_index[0]]) * right_x
+               + (obstacles[bogey, step, 1] - plan[step, position_index[1]]) * right_y)
+    if abs(lateral) > params.tie_tolerance:
+        return False
+    last = max(step, 1)
+    for k in range(min(last, U.shape[0])):
+        U[k, 0] += params.tie_accel * right_x
+        U[k, 1] += params.tie_accel * right_y
+        model_project(model, U[k])
+    return True
