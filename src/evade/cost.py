@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import inline_kernel, kernel
+from ._jit import inline_kernel
 
 
 class CostParams(NamedTuple):
@@ -72,7 +72,8 @@ def _state_error(cost, x, x_ref, i):
 @inline_kernel
 def proximity_penalty(cost, dx, dy, dz):
     """Eq. (8) for the offset ``(dx, dy, dz)`` [m] of the vehicle from a bogey."""
-    if cost.proximity_radius > 0.0 and dx * dx + dy * dy + dz * dz >= cost.proximity_radius * cost.proximity_radius:
+    radius = cost.proximity_radius
+    if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return 0.0
     g = cost.proximity_shape
     return 1.0 / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz + cost.proximity_epsilon)
@@ -145,8 +146,8 @@ def _state_gradient(cost, weights, x, x_ref, obstacles, valid, k, lx):
             dx = x[pi[0]] - obstacles[l, k, 0]
             dy = x[pi[1]] - obstacles[l, k, 1]
             dz = x[pi[2]] - obstacles[l, k, 2]
-            if (cost.proximity_radius > 0.0
-                    and dx * dx + dy * dy + dz * dz >= cost.proximity_radius * cost.proximity_radius):
+            radius = cost.proximity_radius
+            if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
                 continue
             denominator = g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz + cost.proximity_epsilon
             scale = -2.0 * cost.proximity_gain / (denominator * denominator)

@@ -112,7 +112,7 @@ def course_reference(route, cruise_speed, position, dt, position_index, velocity
 
 
 def straight_route(start, course_heading: float, length: float) -> np.ndarray:
-    """A one-leg route (2, 3) from ``start`` [m] along ``course_heading`` [rad] for ``length`` [m]."""
+    """A one-leg route (2, 3) from ``start`` [m] along ``course_heading`` [rad], ``length`` [m]."""
     start = np.asarray(start, dtype=float)
     direction = np.array([np.cos(course_heading), np.sin(course_heading), 0.0])
     return np.stack([start, start + length * direction])

@@ -8,6 +8,7 @@ import scipy.linalg
 
 from evade.frames import GRAVITY
 from evade.vehicles.integrators import LinearDynamicsParams, rk4_advance
+from evade.vehicles.planning import RotorcraftPlanningModel
 from evade.vehicles.plant import (
     MAX_FLAP,
     MatchedPlant,
@@ -15,7 +16,6 @@ from evade.vehicles.plant import (
     attitude_loop_gains,
     r50_derivative,
 )
-from evade.vehicles.planning import RotorcraftPlanningModel
 from evade.vehicles.r50 import R50
 
 NO_WIND = np.zeros(3)
@@ -101,18 +101,18 @@ def test_rk4_fourth_order_on_r50_plant(plant):
     p = plant.params
     dt = 0.2
     ref = np.empty(15)
-    rk4_advance(p, x0, u, NO_WIND, dt, 2048, ref)
+    rk4_advance(p, x0, u, NO_WIND, dt, 4096, ref)
     errors = []
-    for n in (4, 8, 16):
+    for n in (32, 64, 128):  # step 6 ms .. 1.6 ms: the asymptotic regime
         out = np.empty(15)
         rk4_advance(p, x0, u, NO_WIND, dt, n, out)
         errors.append(np.linalg.norm(out - ref))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
-    assert np.all((ratios > 12.0) & (ratios < 20.0)), ratios
+    assert np.all((ratios > 14.0) & (ratios < 18.5)), ratios
     # The default 10 substeps per 40 ms are converged far below any physical tolerance.
     out10 = plant.advance(x0, u)
     rk4_advance(p, x0, u, NO_WIND, p.dt_control, 400, ref)
-    assert np.abs(out10 - ref).max() < 1e-8
+    assert np.abs(out10 - ref).max() < 1e-6
 
 
 # --- R-50 plant: structure and kinematics ------------------------------------------
@@ -158,7 +158,7 @@ def test_output_acceleration_is_velocity_derivative_without_drag(plant):
     # the time derivative of the velocity: check by central differences of RK4.
     p = plant.params._replace(drag=0.0, vertical_drag=0.0)
     rng = np.random.default_rng(2)
-    h = 1e-4
+    h = 1e-5
     for _ in range(10):
         x = random_state(rng)
         u = np.array([1.0, -0.5, 0.3, 0.1])
@@ -204,7 +204,9 @@ def test_attitude_loop_gains_place_the_poles():
     assert 1.0 / sigma + 2 * zeta / w0 == pytest.approx(0.25)
     assert k_att > 0 and k_rate > 0
     with pytest.warns(UserWarning):
-        attitude_loop_gains(moment, 0.0, tau, 0.05)
+        _, _, sigma, w0 = attitude_loop_gains(moment, 0.0, tau, 0.05)
+    assert sigma == pytest.approx(w0)  # the fastest reachable design
+    assert 1.0 / sigma + 2 * zeta / w0 == pytest.approx((1 + 2 * zeta) ** 2 * tau)
 
 
 # --- R-50 plant: trim and responses ------------------------------------------------

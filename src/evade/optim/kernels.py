@@ -35,7 +35,7 @@ STATUS_MAX_ITERATIONS = 1
 STATUS_TIME_BUDGET = 2
 STATUS_LINE_SEARCH = 3
 STATUS_MESSAGES = {
-    STATUS_CONVERGED: "projected gradient below tolerance",
+    STATUS_CONVERGED: "projected gradient or predicted decrease below tolerance",
     STATUS_MAX_ITERATIONS: "iteration limit reached",
     STATUS_TIME_BUDGET: "wall-clock budget reached",
     STATUS_LINE_SEARCH: "line search found no further decrease",
@@ -48,6 +48,7 @@ class SolverSettings(NamedTuple):
 
     max_iterations: int
     tolerance: float  # on the scaled projected-gradient infinity norm
+    cost_tolerance: float  # relative first-order decrease |g^T d| / |V| below which to stop
     time_budget: float  # s; <= 0 means no budget
     armijo: float  # sufficient-decrease constant
     memory: int  # non-monotone memory (1 = monotone), at most 16
@@ -195,7 +196,7 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             for j in range(m):
                 D[k, j] = u_tmp[j] - U[k, j]
                 slope += G[k, j] * D[k, j]
-        if pg_norm <= settings.tolerance:
+        if pg_norm <= settings.tolerance or -slope <= settings.cost_tolerance * abs(value):
             status = STATUS_CONVERGED
             break
         if iterations >= settings.max_iterations:

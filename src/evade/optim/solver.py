@@ -31,11 +31,12 @@ def default_settings(**changes) -> SolverSettings:
     """Solver settings with documented defaults, overridden by ``changes``.
 
     Defaults: at most 60 iterations, tolerance 1e-3 on the scaled projected
-    gradient, a 10 ms wall-clock budget (a quarter of the 40 ms control period),
+    gradient or 1e-5 on the predicted relative decrease of the next spectral
+    step (|g^T d| / |V|), a 10 ms wall-clock budget (a quarter of the 40 ms control period),
     Armijo constant 1e-4, non-monotone memory 8, spectral step in [1e-8, 1e3].
     """
-    values = dict(max_iterations=60, tolerance=1e-3, time_budget=0.010, armijo=1e-4,
-                  memory=8, step_min=1e-8, step_max=1e3)
+    values = dict(max_iterations=60, tolerance=1e-3, cost_tolerance=1e-5, time_budget=0.010,
+                  armijo=1e-4, memory=8, step_min=1e-8, step_max=1e3)
     unknown = set(changes) - set(values)
     if unknown:
         raise ConfigError(sorted(unknown)[0], "unknown solver setting")
@@ -44,10 +45,13 @@ def default_settings(**changes) -> SolverSettings:
         raise ConfigError("max_iterations", "must be >= 0")
     if not values["tolerance"] > 0:
         raise ConfigError("tolerance", "must be > 0")
+    if not values["cost_tolerance"] >= 0:
+        raise ConfigError("cost_tolerance", "must be >= 0")
     if not 1 <= int(values["memory"]) <= 16:
         raise ConfigError("memory", "must be between 1 and 16")
     return SolverSettings(
         max_iterations=int(values["max_iterations"]), tolerance=float(values["tolerance"]),
+        cost_tolerance=float(values["cost_tolerance"]),
         time_budget=float(values["time_budget"]), armijo=float(values["armijo"]),
         memory=int(values["memory"]), step_min=float(values["step_min"]),
         step_max=float(values["step_max"]),

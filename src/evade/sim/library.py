@@ -56,7 +56,30 @@ def _catalogue() -> dict[str, dict]:
     return entries
 
 
+def _three_bogeys(profile="laser"):
+    """Three bogeys from different directions and altitudes, closest approaches 8-10 s."""
+    suffix = "" if profile == "laser" else "-vision"
+    return {
+        "name": "three-bogeys" + suffix,
+        "description": "3 bogeys: head-on 10 m/s, 60 deg left 8 m/s (+3 m), "
+                       f"-120 deg 6 m/s (-2 m), within 2 s; {profile}",
+        "duration_s": 30.0,
+        "host": {"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": 90.0,
+                 "route_length": 600.0},
+        "bogeys": [
+            {"speed": 10.0, "incident_angle_deg": 0.0, "start_range_m": 104.0},
+            {"speed": 8.0, "incident_angle_deg": 60.0, "vertical_offset_m": 3.0,
+             "start_range_m": 88.7},
+            {"speed": 6.0, "incident_angle_deg": -120.0, "vertical_offset_m": -2.0,
+             "start_range_m": 52.0},
+        ],
+        "sensor": {"profile": profile},
+    }
+
+
 BUILTIN = _catalogue()
+BUILTIN["three-bogeys"] = _three_bogeys()
+BUILTIN["three-bogeys-vision"] = _three_bogeys("vision")
 
 
 def builtin_names() -> list[str]:

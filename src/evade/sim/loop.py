@@ -96,6 +96,9 @@ class Recorder(NamedTuple):
     solve_time: np.ndarray  # (S,) s
     step_time: np.ndarray  # (S,) s, wall time of the whole period (all blocks)
     plans: np.ndarray  # (S or 0, N+1, 3) planned positions, when recorded
+    plan_inputs: np.ndarray  # (S or 0, N, m) planned inputs u*, when recorded
+    plan_start: np.ndarray  # (S or 0, n) initial state x0 of each plan, when recorded
+    predicted: np.ndarray  # (S or 0, B, N+1, 3) bogey predictions used, when recorded
 
 
 @kernel
@@ -215,6 +218,9 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cr
             for i in range(N + 1):
                 for a in range(3):
                     rec.plans[k, i, a] = work.X[i, pi[a]]
+            rec.plan_inputs[k] = U
+            rec.plan_start[k] = x0
+            rec.predicted[k] = predicted
         # warm start and host prediction for the next period
         shift_inputs(U)
         for i in range(N):

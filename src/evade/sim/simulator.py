@@ -104,6 +104,9 @@ class SimulationResult:
     step_time: np.ndarray
     route: np.ndarray
     plans: np.ndarray | None = None
+    plan_inputs: np.ndarray | None = None  # (S, N, m) u* of each plan, when recorded
+    plan_start: np.ndarray | None = None  # (S, n) x0 of each plan, when recorded
+    predicted: np.ndarray | None = None  # (S, B, N+1, 3) bogey predictions, when recorded
     extra: dict = field(default_factory=dict)
 
     @property
@@ -209,6 +212,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
                       heading_index=int(model.heading_index))
     solver = default_settings(max_iterations=planner.max_iterations,
                               tolerance=planner.tolerance,
+                              cost_tolerance=planner.cost_tolerance,
                               time_budget=planner.time_budget_ms * 1e-3)
     B = len(scenario.bogeys)
     n, m, n_plant = model.n_states, model.n_inputs, plant.n_states
@@ -224,6 +228,9 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         solver_status=np.zeros(n_steps, dtype=np.int8), plan_cost=np.zeros(n_steps),
         solve_time=np.zeros(n_steps), step_time=np.zeros(n_steps),
         plans=np.zeros((n_steps if record_plans else 0, N + 1, 3)),
+        plan_inputs=np.zeros((n_steps if record_plans else 0, N, m)),
+        plan_start=np.zeros((n_steps if record_plans else 0, n)),
+        predicted=np.zeros((n_steps if record_plans else 0, B, N + 1, 3)),
     )
     return dict(
         settings=settings, vehicle=vehicle, costs=costs, solver=solver, supervisor=supervisor,
@@ -261,4 +268,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
         solver_status=rec.solver_status[:S], plan_cost=rec.plan_cost[:S],
         solve_time=rec.solve_time[:S], step_time=rec.step_time[:S], route=args["route"],
         plans=rec.plans[:S] if record_plans else None,
+        plan_inputs=rec.plan_inputs[:S] if record_plans else None,
+        plan_start=rec.plan_start[:S] if record_plans else None,
+        predicted=rec.predicted[:S] if record_plans else None,
     )

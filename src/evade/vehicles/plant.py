@@ -67,7 +67,18 @@ equal to ``R50.accel_time_constant``: the horizontal acceleration then follows
 a step in ``ax_cmd`` without overshoot, reaching 63 % at about 0.26 s and 95 %
 at about 0.56 s (the planning model's first-order lag: 0.25 s and 0.75 s).
 The sum of the three poles is fixed at ``1/tau_f + d`` by the plant, which is
-why the rate damping ``d`` must be large enough for the target to be reachable.
+why the rate damping ``d`` must be large enough for the target to be reachable
+(with ``d = 0`` a well-damped PD loop cannot be faster than about 0.7 s).
+Large steps are slower because the flapping command saturates at ``MAX_FLAP``
+(a 4 m/s^2 step: 63 % at about 0.31 s). The vertical channel, ``k_v =
+1 / R50.climb_time_constant`` behind the thrust lag, has the planning model's
+mean delay (0.3 s) and reaches 63 % at about 0.36 s.
+
+Differences from the planning model (deliberate): third-order attitude
+response instead of a first-order acceleration lag, a second-order vertical
+response, wind, thrust and flapping limits, a tilt limit that depends on the
+vertical force, and roll/pitch/yaw coupling through the Euler kinematics and
+the gyroscopic terms.
 """
 
 from __future__ import annotations
@@ -101,7 +112,7 @@ MAX_THRUST_TO_WEIGHT = 1.6  # 1, chosen: rotor thrust limit over weight
 ATTITUDE_DAMPING_RATIO = 0.7  # 1, chosen: damping of the oscillatory attitude-loop pair
 MIN_COS_TILT = 0.5  # 1, chosen: floor of c_theta c_phi in the collective tilt compensation
 
-# State indices of the R-50 plant.
+# State names and units of the R-50 plant.
 R50_STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
                    "p", "q", "r", "a1", "b1", "thrust")
 R50_STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad",
@@ -300,8 +311,9 @@ def attitude_loop_gains(moment: float, damping: float, rotor_lag: float,
     with ``sigma + 2 zeta w0 = 1/tau_f + damping`` (fixed by the plant) and the
     mean delay ``1/sigma + 2 zeta / w0 = mean_delay`` [s] (the faster of the two
     solutions, so the real pole dominates and the step does not overshoot).
-    If ``mean_delay`` is shorter than reachable, the minimum reachable delay is
-    used and a warning is issued.
+    If ``mean_delay`` is shorter than reachable (``(1 + 2 zeta)^2 / (1/tau_f +
+    damping)``, 0.20 s with the defaults), the minimum reachable delay is used
+    (``sigma = w0``) and a warning is issued.
 
     Returns ``(k_att [rad/rad], k_rate [rad s/rad], sigma [1/s], w0 [rad/s])``.
     """
@@ -311,13 +323,17 @@ def attitude_loop_gains(moment: float, damping: float, rotor_lag: float,
     a = 2.0 * zeta * mean_delay
     b = 1.0 - 4.0 * zeta**2 - mean_delay * total
     c = 2.0 * zeta * total
+    # The mean delay is convex in w on (0, total / (2 zeta)); its minimum,
+    # (1 + 2 zeta)^2 / total, is at sigma = w = total / (1 + 2 zeta).
     disc = b * b - 4.0 * a * c
     if disc < 0.0:
         warnings.warn(f"attitude loop: mean delay {mean_delay} s is not reachable with "
                       f"rotor lag {rotor_lag} s and damping {damping} 1/s; using the "
-                      "fastest reachable", stacklevel=2)
-        disc = 0.0
-    w0 = (-b + math.sqrt(disc)) / (2.0 * a)
+                      f"fastest reachable, {(1.0 + 2.0 * zeta)**2 / total:.3f} s",
+                      stacklevel=2)
+        w0 = total / (1.0 + 2.0 * zeta)
+    else:
+        w0 = (-b + math.sqrt(disc)) / (2.0 * a)
     sigma = total - 2.0 * zeta * w0
     if sigma <= 0.0:
         raise ValueError("attitude loop design failed: no stable real pole")

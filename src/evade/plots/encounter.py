@@ -1,0 +1,412 @@
+"""The encounter figure of one closed-loop run.
+
+Panels (all read from a :class:`~evade.sim.SimulationResult`):
+
+(a) top-down view (x east, y north, equal aspect): the route (dashed), the host
+    track coloured by supervisor mode (NORMAL / EVASION / EVASION-critical), the
+    bogey tracks, a few of the MPC's planned trajectories (when the run recorded
+    them), the two aircraft at the time of minimum separation joined by a line,
+    and the sigma_c / sigma_a / collision circles around the bogey at that time;
+(b) distance to each bogey versus time, on a log axis, with the thresholds
+    sigma_c, sigma_a and the collision radius, EVASION intervals shaded and
+    critical intervals shaded darker;
+(c) a mode timeline strip (tie-break events marked);
+(d) altitude of every aircraft and the host's deviation from its route.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+
+import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Circle, Patch  # noqa: E402
+
+DPI = 130
+
+COLOR_NORMAL = "#1f77b4"
+COLOR_EVASION = "#ff7f0e"
+COLOR_CRITICAL = "#d62728"
+COLOR_ROUTE = "0.45"
+COLOR_COLLISION = "#7f0000"
+BOGEY_COLORS = ("#6a3d9a", "#2ca02c", "#8c564b", "#e377c2", "#17becf", "#7f7f7f")
+
+STYLE = {
+    "font.size": 10.5,
+    "axes.titlesize": 11.5,
+    "axes.titleweight": "bold",
+    "axes.labelsize": 10.5,
+    "legend.fontsize": 9,
+    "legend.framealpha": 0.9,
+    "xtick.labelsize": 9.5,
+    "ytick.labelsize": 9.5,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+}
+
+
+def _bogey_color(index: int) -> str:
+    return BOGEY_COLORS[index % len(BOGEY_COLORS)]
+
+
+def _intervals(mask, time) -> list[tuple[float, float]]:
+    """``(start, end)`` times of the runs of True in ``mask`` (one entry per step k,
+    which lasts from ``time[k]`` to ``time[k + 1]``)."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.size == 0:
+        return []
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts = np.nonzero(edges == 1)[0]
+    ends = np.nonzero(edges == -1)[0]
+    last = len(time) - 1
+    return [(float(time[s]), float(time[min(e, last)])) for s, e in zip(starts, ends, strict=True)]
+
+
+def _step_class(result) -> np.ndarray:
+    """Per step: 0 NORMAL, 1 EVASION, 2 EVASION with the critical flag."""
+    mode = np.asarray(result.mode) != 0
+    critical = np.asarray(result.critical, dtype=bool) & mode
+    return mode.astype(np.int8) + critical.astype(np.int8)
+
+
+def _closest(result):
+    """``(step, bogey)`` of the minimum separation, or ``None`` without bogeys."""
+    separation = np.asarray(result.separation)
+    if separation.ndim != 2 or separation.shape[1] == 0 or separation.shape[0] == 0:
+        return None
+    k, bogey = np.unravel_index(np.argmin(separation), separation.shape)
+    return int(k), int(bogey)
+
+
+def _plan_indices(result, count: int = 6) -> np.ndarray:
+    """A few steps whose planned trajectories are worth drawing."""
+    plans = getattr(result, "plans", None)
+    if plans is None or len(plans) == 0:
+        return np.zeros(0, dtype=int)
+    steps = len(plans)
+    evading = np.nonzero(np.asarray(result.mode[:steps]) != 0)[0]
+    if len(evading):
+        chosen = evading[np.linspace(0, len(evading) - 1, min(count, len(evading))).astype(int)]
+        before = evading[0] - max(1, int(round(0.5 / result.scenario.planner.dt)))
+        if before >= 0:
+            chosen = np.concatenate([[before], chosen])
+    else:
+        chosen = np.linspace(0, steps - 1, min(4, steps)).astype(int)
+    return np.unique(chosen)
+
+
+def _direction_arrow(ax, track, color, start: int = 0):
+    """A small arrow on ``track`` (T, >=2) pointing along the motion from ``start``."""
+    if len(track) < 2:
+        return
+    start = int(np.clip(start, 0, len(track) - 2))
+    for end in range(start + 1, len(track)):
+        if np.hypot(*(track[end, :2] - track[start, :2])) > 1e-6:
+            break
+    else:
+        return
+    ax.annotate("", xy=track[end, :2], xytext=track[start, :2],
+                arrowprops=dict(arrowstyle="-|>", color=color, lw=1.5, mutation_scale=16),
+                zorder=6)
+
+
+def _map_limits(result, closest, caution):
+    """Data limits that hold the host track and the approach of every bogey."""
+    points = [np.asarray(result.host_position)[:, :2]]
+    separation = np.asarray(result.separation)
+    bogeys = np.asarray(result.bogey_position)
+    for l in range(bogeys.shape[1]):
+        near = separation[:, l] <= 1.05 * separation[0, l]
+        points.append(bogeys[near, l, :2])
+    if closest is not None:
+        k, l = closest
+        centre = bogeys[k, l, :2]
+        points.append(centre + np.array([[-caution, -caution], [caution, caution]]))
+    points = np.concatenate([p for p in points if len(p)])
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.05 * max(float(np.max(high - low)), 10.0)
+    return (low[0] - pad, high[0] + pad), (low[1] - pad, high[1] + pad)
+
+
+def _draw_map(ax, result, closest):
+    scenario = result.scenario
+    sigma_c = scenario.supervisor.caution_radius
+    sigma_a = scenario.supervisor.safety_radius
+    r_col = scenario.collision_radius
+    host = np.asarray(result.host_position)
+    bogeys = np.asarray(result.bogey_position)
+    route = np.asarray(result.route)
+    classes = _step_class(result)
+    palette = np.array([COLOR_NORMAL, COLOR_EVASION, COLOR_CRITICAL])
+    handles = []
+
+    ax.plot(route[:, 0], route[:, 1], "--", color=COLOR_ROUTE, lw=1.3, zorder=1)
+    handles.append(Line2D([], [], ls="--", color=COLOR_ROUTE, lw=1.3, label="route"))
+
+    # planned trajectories, faint
+    picks = _plan_indices(result)
+    for k in picks:
+        plan = np.asarray(result.plans[k])
+        color = palette[classes[k]] if k < len(classes) else COLOR_NORMAL
+        ax.plot(plan[:, 0], plan[:, 1], "-", color=color, lw=0.9, alpha=0.45, zorder=2)
+        ax.plot(plan[-1, 0], plan[-1, 1], ".", color=color, ms=4, alpha=0.6, zorder=2)
+    if len(picks):
+        horizon = result.scenario.planner.horizon * result.scenario.planner.dt
+        handles.append(Line2D([], [], color="0.4", lw=0.9, alpha=0.6,
+                              label=f"MPC plans ({horizon:g} s horizon)"))
+
+    # host track, one segment per step, coloured by mode
+    steps = min(len(classes), len(host) - 1)
+    if steps > 0:
+        segments = np.stack([host[:steps, :2], host[1:steps + 1, :2]], axis=1)
+        ax.add_collection(LineCollection(segments, colors=palette[classes[:steps]], lw=2.6,
+                                         capstyle="round", zorder=4))
+    ax.plot(host[0, 0], host[0, 1], "o", color=COLOR_NORMAL, mfc="white", mew=1.8, ms=7,
+            zorder=5)
+    _direction_arrow(ax, host, COLOR_NORMAL, start=min(len(host) // 10, 25))
+    handles += [Line2D([], [], color=COLOR_NORMAL, lw=2.6, label="host: NORMAL"),
+                Line2D([], [], color=COLOR_EVASION, lw=2.6, label="host: EVASION")]
+    if np.any(classes == 2):
+        handles.append(Line2D([], [], color=COLOR_CRITICAL, lw=2.6,
+                              label="host: EVASION, critical (< σa)"))
+
+    for l in range(bogeys.shape[1]):
+        color = _bogey_color(l)
+        ax.plot(bogeys[:, l, 0], bogeys[:, l, 1], "-", color=color, lw=1.6, alpha=0.85,
+                zorder=3)
+        ax.plot(bogeys[0, l, 0], bogeys[0, l, 1], "s", color=color, mfc="white", mew=1.6,
+                ms=6.5, zorder=5)
+        _direction_arrow(ax, bogeys[:, l], color, start=min(len(bogeys) // 20, 10))
+        spec = scenario.bogeys[l] if l < len(scenario.bogeys) else None
+        label = f"bogey {l}" + (f" ({spec.speed:g} m/s, {spec.incident_angle_deg:g}°)"
+                                if spec is not None else "")
+        handles.append(Line2D([], [], color=color, lw=1.6, label=label))
+    handles.append(Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", mew=1.5,
+                          label="start (host ○, bogey □)"))
+
+    if closest is not None:
+        k, l = closest
+        hp, bp = host[k, :2], bogeys[k, l, :2]
+        color = _bogey_color(l)
+        for radius, style, alpha, name in ((sigma_c, "--", 0.45, "σc"),
+                                           (sigma_a, "--", 0.6, "σa")):
+            ax.add_patch(Circle(bp, radius, fill=False, ls=style, lw=1.0, color=color,
+                                alpha=alpha, zorder=2))
+            ax.annotate(f"{name} = {radius:g} m", xy=(bp[0], bp[1] + radius), ha="center",
+                        va="bottom", fontsize=8, color=color, alpha=0.9)
+        ax.add_patch(Circle(bp, r_col, color=COLOR_COLLISION, alpha=0.15, lw=0, zorder=2))
+        ax.plot([hp[0], bp[0]], [hp[1], bp[1]], ":", color="k", lw=1.4, zorder=6)
+        ax.plot(*hp, "*", color="k", mfc=COLOR_EVASION if classes[min(k, len(classes) - 1)]
+                else COLOR_NORMAL, ms=13, mew=0.8, zorder=7)
+        ax.plot(*bp, "X", color="k", mfc=color, ms=10, mew=0.8, zorder=7)
+        distance = float(np.linalg.norm(host[k] - bogeys[k, l]))
+        ax.annotate(f"min {distance:.1f} m\nt = {result.time[k]:.1f} s",
+                    xy=(hp + bp) / 2, xytext=(12, -28), textcoords="offset points",
+                    fontsize=8.5, ha="left",
+                    bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.6", alpha=0.9),
+                    arrowprops=dict(arrowstyle="-", color="0.4", lw=0.8), zorder=8)
+        handles += [Line2D([], [], ls=":", color="k", marker="*", ms=9,
+                           label="at min. separation"),
+                    Line2D([], [], ls="--", color=color, alpha=0.6,
+                           label="σc / σa around bogey"),
+                    Patch(color=COLOR_COLLISION, alpha=0.25,
+                          label=f"collision radius {r_col:g} m")]
+
+    xlim, ylim = _map_limits(result, closest, sigma_c)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0)
+
+
+def _shade_modes(ax, result, label: bool = True):
+    time = np.asarray(result.time)
+    evasion = _intervals(np.asarray(result.mode) != 0, time)
+    critical = _intervals(np.asarray(result.critical, dtype=bool), time)
+    for i, (a, b) in enumerate(evasion):
+        ax.axvspan(a, b, color=COLOR_EVASION, alpha=0.13, lw=0,
+                   label="EVASION" if label and i == 0 else None, zorder=0)
+    for i, (a, b) in enumerate(critical):
+        ax.axvspan(a, b, color=COLOR_CRITICAL, alpha=0.22, lw=0,
+                   label="critical (< σa)" if label and i == 0 else None, zorder=0)
+
+
+def _draw_distance(ax, result, closest):
+    scenario = result.scenario
+    time = np.asarray(result.time)
+    separation = np.asarray(result.separation)
+    thresholds = ((scenario.supervisor.caution_radius, "σc caution", COLOR_EVASION, "--"),
+                  (scenario.supervisor.safety_radius, "σa safety", COLOR_CRITICAL, "--"),
+                  (scenario.collision_radius, "collision", COLOR_COLLISION, "-"))
+    _shade_modes(ax, result)
+    values = []
+    for l in range(separation.shape[1]):
+        ax.plot(time, separation[:, l], color=_bogey_color(l), lw=2.0,
+                label=f"bogey {l}", zorder=3)
+        values.append(separation[:, l])
+    predicted = np.asarray(result.predicted_separation, dtype=float)
+    finite = np.isfinite(predicted)
+    if np.any(finite):
+        shown = np.where(finite, predicted, np.nan)
+        ax.plot(time[:len(shown)], shown, ":", color="0.35", lw=1.2,
+                label="predicted min. over horizon", zorder=2)
+        values.append(predicted[finite])
+    transform = ax.get_yaxis_transform()
+    for value, name, color, style in thresholds:
+        ax.axhline(value, color=color, ls=style, lw=1.3, zorder=1)
+        ax.text(0.995, value, f"{name} {value:g} m", transform=transform, ha="right",
+                va="bottom", fontsize=8.5, color=color)
+    if closest is not None:
+        k, l = closest
+        d = float(separation[k, l])
+        ax.plot(time[k], d, "o", color="k", mfc=_bogey_color(l), ms=7, zorder=5)
+        ax.annotate(f"{d:.1f} m", xy=(time[k], d), xytext=(6, -14),
+                    textcoords="offset points", fontsize=8.5)
+    data = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(0)
+    data = data[data > 0]
+    low = min(scenario.collision_radius * 0.6, float(data.min()) * 0.8 if data.size else math.inf)
+    high = max(scenario.supervisor.caution_radius * 1.6,
+               float(data.max()) * 1.25 if data.size else 0.0)
+    ax.set_yscale("log")
+    ax.set_ylim(max(low, 1e-2), high)
+    ax.yaxis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+    ax.set_ylabel("distance [m] (log)")
+    ax.tick_params(labelbottom=False)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def _draw_modes(ax, result):
+    time = np.asarray(result.time)
+    steps = len(result.mode)
+    end = float(time[min(steps, len(time) - 1)]) if steps else float(time[-1])
+    spans = [(0.0, end, COLOR_NORMAL, 0.55)]
+    for a, b in _intervals(np.asarray(result.mode) != 0, time):
+        spans.append((a, b, COLOR_EVASION, 0.9))
+    for a, b in _intervals(np.asarray(result.critical, dtype=bool), time):
+        spans.append((a, b, COLOR_CRITICAL, 0.95))
+    for a, b, color, alpha in spans:
+        ax.broken_barh([(a, b - a)], (0.0, 1.0), color=color, alpha=alpha, lw=0)
+    ties = np.nonzero(np.asarray(result.tie_break, dtype=bool))[0]
+    if len(ties):
+        ax.plot(time[ties], np.full(len(ties), 0.5), "v", color="k", ms=6,
+                label="tie-break (turn right)")
+    ax.set_ylim(0, 1)
+    ax.set_yticks([])
+    ax.grid(False)
+    ax.set_ylabel("mode", rotation=0, ha="right", va="center")
+    handles = [Patch(color=COLOR_NORMAL, alpha=0.55, label="NORMAL"),
+               Patch(color=COLOR_EVASION, alpha=0.9, label="EVASION")]
+    if np.any(result.critical):
+        handles.append(Patch(color=COLOR_CRITICAL, label="critical"))
+    if len(ties):
+        handles.append(Line2D([], [], ls="", marker="v", color="k", label="tie-break"))
+    ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5),
+              borderaxespad=0.0, ncol=2, fontsize=8)
+    ax.tick_params(labelbottom=False)
+
+
+def _draw_altitude(ax, result):
+    time = np.asarray(result.time)
+    host = np.asarray(result.host_position)
+    bogeys = np.asarray(result.bogey_position)
+    _shade_modes(ax, result, label=False)
+    ax.plot(time, host[:, 2], color=COLOR_NORMAL, lw=1.8, label="host altitude")
+    for l in range(bogeys.shape[1]):
+        ax.plot(time, bogeys[:, l, 2], "--", color=_bogey_color(l), lw=1.3,
+                label=f"bogey {l} altitude")
+    z = np.concatenate([host[:, 2], bogeys[:, :, 2].ravel()])
+    centre = 0.5 * (float(z.min()) + float(z.max()))
+    half = max(0.5 * (float(z.max()) - float(z.min())) * 1.2, 2.0)
+    ax.set_ylim(centre - half, centre + half)
+    ax.set_ylabel("altitude [m]")
+    ax.set_xlabel("time [s]")
+    handles, labels = ax.get_legend_handles_labels()
+    deviation = np.asarray(getattr(result, "course_deviation", np.zeros(0)), dtype=float)
+    if deviation.size:
+        twin = ax.twinx()
+        twin.spines["right"].set_visible(True)
+        twin.plot(time[:len(deviation)], deviation, color="0.25", lw=1.1, alpha=0.8,
+                  label="deviation from route")
+        twin.set_ylabel("deviation [m]", color="0.25")
+        twin.set_ylim(0, max(float(np.nanmax(deviation)) * 1.15, 1.0))
+        twin.grid(False)
+        h, lab = twin.get_legend_handles_labels()
+        handles, labels = handles + h, labels + lab
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.07, 1.0),
+              borderaxespad=0.0, fontsize=8)
+
+
+def _title(result) -> tuple[str, str]:
+    scenario = result.scenario
+    m = result.metrics
+    if math.isfinite(m.min_separation_m):
+        head = (f"{scenario.name}: min separation {m.min_separation_m:.1f} m "
+                f"at t = {m.time_of_min_separation_s:.1f} s, "
+                f"collision: {'YES' if m.collision else 'no'}")
+    else:
+        head = f"{scenario.name}: no bogeys"
+    parts = [f"max deviation {m.max_deviation_m:.1f} m",
+             f"EVASION {m.evasion_time_s:.1f} s ({m.evasion_activations}×)"]
+    if math.isfinite(m.solve_ms_median):
+        parts.append(f"solve median {m.solve_ms_median:.2f} ms, p95 {m.solve_ms_p95:.2f} ms")
+    if math.isfinite(m.realtime_factor):
+        parts.append(f"{m.realtime_factor:.0f}× real time")
+    sub = "   ·   ".join(parts)
+    if scenario.description:
+        sub = f"{scenario.description}\n{sub}"
+    return head, sub
+
+
+def plot_encounter(result, path=None) -> Figure:
+    """The encounter figure of ``result``; written as PNG (dpi 130) to ``path`` if given."""
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(13.0, 12.0), layout="constrained")
+        grid = fig.add_gridspec(4, 1, height_ratios=[5.2, 3.2, 0.42, 1.8])
+        ax_map = fig.add_subplot(grid[0])
+        ax_dist = fig.add_subplot(grid[1])
+        ax_mode = fig.add_subplot(grid[2], sharex=ax_dist)
+        ax_alt = fig.add_subplot(grid[3], sharex=ax_dist)
+        ax_map.set_label("map")
+        ax_dist.set_label("distance")
+        ax_mode.set_label("mode")
+        ax_alt.set_label("altitude")
+
+        closest = _closest(result)
+        _draw_map(ax_map, result, closest)
+        _draw_distance(ax_dist, result, closest)
+        _draw_modes(ax_mode, result)
+        _draw_altitude(ax_alt, result)
+        time = np.asarray(result.time)
+        ax_dist.set_xlim(float(time[0]), float(time[-1]) if time[-1] > time[0] else 1.0)
+
+        head, sub = _title(result)
+        ax_map.set_title("(a) top-down view", loc="left")
+        ax_dist.set_title("(b) distance to each bogey", loc="left")
+        ax_mode.set_title("(c) supervisor mode", loc="left", fontsize=10)
+        ax_alt.set_title("(d) altitude and route deviation", loc="left", fontsize=10)
+        collision = bool(result.metrics.collision)
+        fig.suptitle(f"{head}\n", fontsize=14.5, fontweight="bold",
+                     color=COLOR_COLLISION if collision else "black")
+        fig.text(0.5, 0.985, "\n\n" + sub, ha="center", va="top", fontsize=10,
+                 color="0.25")
+        if path is not None:
+            path = Path(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(path, dpi=DPI, format="png")
+    return fig
