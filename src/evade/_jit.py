@@ -1,12 +1,41 @@
 """Compilation settings for every numba kernel in the package, set in one place.
 
-Kernels are compiled on first use and cached on disk (``__pycache__`` beside the
-source, or ``NUMBA_CACHE_DIR``), so later processes start in well under a second.
+Kernels are compiled on first use and cached on disk, so later processes start
+in about a second. numba keys a cached kernel by its own source file only, so a
+change to a kernel it calls in another file would go unnoticed; the cache
+folder is therefore named after a hash of the whole package's source
+(``~/.cache/evade/numba/<hash>``, or ``$EVADE_CACHE_DIR/<hash>``). A user's
+``NUMBA_CACHE_DIR`` takes precedence.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
+import numba
 from numba import njit
+
+
+def _source_hash() -> str:
+    digest = hashlib.sha1()
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _configure_cache() -> None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    root = os.environ.get("EVADE_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "evade", "numba")
+    numba.config.CACHE_DIR = os.path.join(root, _source_hash())
+
+
+_configure_cache()
 
 JIT_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": False}
 

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import inline_kernel
+from ._jit import inline_kernel, kernel
 
 
 class CostParams(NamedTuple):
@@ -62,11 +62,17 @@ def _wrap(angle):
 
 
 @inline_kernel
-def _state_error(cost, x, x_ref, i):
-    e = x[i] - x_ref[i]
-    if i == cost.heading_index:
-        e = _wrap(e)
-    return e
+def weight_arrays(cost):
+    """Diag Q, R and Q_F as local arrays, hoisted once per horizon pass (speed)."""
+    q = np.empty(len(cost.state_weight))
+    qf = np.empty(len(cost.terminal_weight))
+    r = np.empty(len(cost.input_weight))
+    for i in range(q.shape[0]):
+        q[i] = cost.state_weight[i]
+        qf[i] = cost.terminal_weight[i]
+    for j in range(r.shape[0]):
+        r[j] = cost.input_weight[j]
+    return q, r, qf
 
 
 @inline_kernel
@@ -75,148 +81,147 @@ def proximity_penalty(cost, dx, dy, dz):
     radius = cost.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return 0.0
-    g = cost.proximity_shape
-    return 1.0 / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz + cost.proximity_epsilon)
+    g0, g1, g2 = cost.proximity_shape
+    return 1.0 / (g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon)
 
 
 @inline_kernel
-def _admissible_penalty(cost, x):
-    vi = cost.velocity_index
-    pi = cost.position_index
-    vx = x[vi[0]]
-    vy = x[vi[1]]
-    vz = x[vi[2]]
+def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
+    """Tracking, S(x) and proximity terms at state ``X[k]`` with weights ``q``."""
+    p0, p1, p2 = cost.position_index
+    v0, v1, v2 = cost.velocity_index
+    heading = cost.heading_index
+    tracking = 0.0
+    for i in range(X.shape[1]):
+        e = X[k, i] - x_ref[k, i]
+        if i == heading:
+            e = _wrap(e)
+        tracking += q[i] * e * e
+    vx = X[k, v0]
+    vy = X[k, v1]
+    vz = X[k, v2]
     over_speed = max(0.0, np.sqrt(vx * vx + vy * vy) - cost.speed_limit)
     over_climb = max(0.0, vz - cost.climb_limit)
     over_descent = max(0.0, -cost.descent_limit - vz)
-    below_floor = max(0.0, cost.altitude_floor - x[pi[2]])
-    return 0.5 * cost.admissible_weight * (
+    below_floor = max(0.0, cost.altitude_floor - X[k, p2])
+    value = 0.5 * tracking + 0.5 * cost.admissible_weight * (
         over_speed * over_speed + over_climb * over_climb
-        + over_descent * over_descent + below_floor * below_floor
-    )
-
-
-@inline_kernel
-def _state_cost(cost, weights, x, x_ref, obstacles, valid, k):
-    value = 0.0
-    for i in range(x.shape[0]):
-        if weights[i] != 0.0:
-            e = _state_error(cost, x, x_ref, i)
-            value += 0.5 * weights[i] * e * e
-    value += _admissible_penalty(cost, x)
+        + over_descent * over_descent + below_floor * below_floor)
     if cost.proximity_gain != 0.0:
-        pi = cost.position_index
         for l in range(obstacles.shape[0]):
             if valid[l]:
                 value += cost.proximity_gain * proximity_penalty(
-                    cost,
-                    x[pi[0]] - obstacles[l, k, 0],
-                    x[pi[1]] - obstacles[l, k, 1],
-                    x[pi[2]] - obstacles[l, k, 2],
-                )
+                    cost, X[k, p0] - obstacles[l, k, 0], X[k, p1] - obstacles[l, k, 1],
+                    X[k, p2] - obstacles[l, k, 2])
     return value
 
 
 @inline_kernel
-def _state_gradient(cost, weights, x, x_ref, obstacles, valid, k, lx):
-    for i in range(x.shape[0]):
-        lx[i] = weights[i] * _state_error(cost, x, x_ref, i)
-    vi = cost.velocity_index
-    pi = cost.position_index
+def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
+    """Write the gradient of :func:`_state_terms` with respect to ``X[k]`` into ``lx``."""
+    p0, p1, p2 = cost.position_index
+    v0, v1, v2 = cost.velocity_index
+    heading = cost.heading_index
+    for i in range(X.shape[1]):
+        e = X[k, i] - x_ref[k, i]
+        if i == heading:
+            e = _wrap(e)
+        lx[i] = q[i] * e
     w = cost.admissible_weight
-    vx = x[vi[0]]
-    vy = x[vi[1]]
-    vz = x[vi[2]]
+    vx = X[k, v0]
+    vy = X[k, v1]
+    vz = X[k, v2]
     speed = np.sqrt(vx * vx + vy * vy)
     over_speed = speed - cost.speed_limit
     if over_speed > 0.0 and speed > 0.0:
-        lx[vi[0]] += w * over_speed * vx / speed
-        lx[vi[1]] += w * over_speed * vy / speed
+        lx[v0] += w * over_speed * vx / speed
+        lx[v1] += w * over_speed * vy / speed
     if vz > cost.climb_limit:
-        lx[vi[2]] += w * (vz - cost.climb_limit)
+        lx[v2] += w * (vz - cost.climb_limit)
     if vz < -cost.descent_limit:
-        lx[vi[2]] += w * (vz + cost.descent_limit)
-    if x[pi[2]] < cost.altitude_floor:
-        lx[pi[2]] += w * (x[pi[2]] - cost.altitude_floor)
+        lx[v2] += w * (vz + cost.descent_limit)
+    if X[k, p2] < cost.altitude_floor:
+        lx[p2] += w * (X[k, p2] - cost.altitude_floor)
     if cost.proximity_gain != 0.0:
-        g = cost.proximity_shape
+        g0, g1, g2 = cost.proximity_shape
+        radius = cost.proximity_radius
         for l in range(obstacles.shape[0]):
             if not valid[l]:
                 continue
-            dx = x[pi[0]] - obstacles[l, k, 0]
-            dy = x[pi[1]] - obstacles[l, k, 1]
-            dz = x[pi[2]] - obstacles[l, k, 2]
-            radius = cost.proximity_radius
+            dx = X[k, p0] - obstacles[l, k, 0]
+            dy = X[k, p1] - obstacles[l, k, 1]
+            dz = X[k, p2] - obstacles[l, k, 2]
             if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
                 continue
-            denominator = g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz + cost.proximity_epsilon
+            denominator = g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon
             scale = -2.0 * cost.proximity_gain / (denominator * denominator)
-            lx[pi[0]] += scale * g[0] * dx
-            lx[pi[1]] += scale * g[1] * dy
-            lx[pi[2]] += scale * g[2] * dz
+            lx[p0] += scale * g0 * dx
+            lx[p1] += scale * g1 * dy
+            lx[p2] += scale * g2 * dz
 
 
 @inline_kernel
-def stage_cost(cost, x, u, x_ref, u_ref, obstacles, valid, k):
-    """``L_k(x, u)`` of eq. (5) at horizon step ``k`` (obstacles (B, N+1, 3) [m])."""
-    value = _state_cost(cost, cost.state_weight, x, x_ref, obstacles, valid, k)
-    r = cost.input_weight
-    for j in range(u.shape[0]):
-        e = u[j] - u_ref[j]
-        value += 0.5 * r[j] * e * e
-    return value
+def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k):
+    """``L_k`` of eq. (5) at horizon step ``k`` (``q``, ``r`` from :func:`weight_arrays`)."""
+    value = _state_terms(cost, q, X, x_ref, obstacles, valid, k)
+    effort = 0.0
+    for j in range(U.shape[1]):
+        e = U[k, j] - u_ref[k, j]
+        effort += r[j] * e * e
+    return value + 0.5 * effort
 
 
 @inline_kernel
-def stage_gradient(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu):
+def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu):
     """Write ``dL_k/dx`` into ``lx`` (n,) and ``dL_k/du`` into ``lu`` (m,)."""
-    _state_gradient(cost, cost.state_weight, x, x_ref, obstacles, valid, k, lx)
-    r = cost.input_weight
-    for j in range(u.shape[0]):
-        lu[j] = r[j] * (u[j] - u_ref[j])
+    _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx)
+    for j in range(U.shape[1]):
+        lu[j] = r[j] * (U[k, j] - u_ref[k, j])
 
 
 @inline_kernel
-def terminal_cost(cost, x, x_ref, obstacles, valid, k):
+def terminal_cost(cost, qf, X, x_ref, obstacles, valid, k):
     """``F(x_N)`` at the last horizon step ``k = N``."""
-    return _state_cost(cost, cost.terminal_weight, x, x_ref, obstacles, valid, k)
+    return _state_terms(cost, qf, X, x_ref, obstacles, valid, k)
 
 
 @inline_kernel
-def terminal_gradient(cost, x, x_ref, obstacles, valid, k, lx):
+def terminal_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx):
     """Write ``dF/dx_N`` into ``lx`` (n,)."""
-    _state_gradient(cost, cost.terminal_weight, x, x_ref, obstacles, valid, k, lx)
+    _state_terms_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx)
 
 
-@inline_kernel
-def _stage_cost_py(cost, x, u, x_ref, u_ref, obstacles, valid, k):
-    return stage_cost(cost, x, u, x_ref, u_ref, obstacles, valid, k)
+@kernel
+def _stage_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu):
+    q, r, _ = weight_arrays(cost)
+    X = x.reshape((1, x.shape[0]))
+    U = u.reshape((1, u.shape[0]))
+    XR = x_ref.reshape((1, x_ref.shape[0]))
+    UR = u_ref.reshape((1, u_ref.shape[0]))
+    stage_gradient(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lx, lu)
+    return stage_cost(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0)
 
 
-@inline_kernel
-def _stage_gradient_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu):
-    stage_gradient(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu)
-
-
-@inline_kernel
-def _terminal_cost_py(cost, x, x_ref, obstacles, valid, k):
-    return terminal_cost(cost, x, x_ref, obstacles, valid, k)
-
-
-@inline_kernel
-def _terminal_gradient_py(cost, x, x_ref, obstacles, valid, k, lx):
-    terminal_gradient(cost, x, x_ref, obstacles, valid, k, lx)
+@kernel
+def _terminal_py(cost, x, x_ref, obstacles, valid, k, lx):
+    _, _, qf = weight_arrays(cost)
+    X = x.reshape((1, x.shape[0]))
+    XR = x_ref.reshape((1, x_ref.shape[0]))
+    terminal_gradient(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lx)
+    return terminal_cost(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0)
 
 
 def evaluate_stage(cost: CostParams, x, u, x_ref, u_ref, obstacles, valid, k: int):
-    """Python access: ``(L_k, dL/dx (n,), dL/du (m,))`` for tests and analysis."""
+    """Python access: ``(L_k, dL/dx (n,), dL/du (m,))`` for tests and analysis.
+
+    ``obstacles`` (B, N+1, 3) [m] are the predicted bogeys; step ``k`` is used.
+    """
     x, u, x_ref, u_ref = (np.ascontiguousarray(a, dtype=float) for a in (x, u, x_ref, u_ref))
     obstacles = np.ascontiguousarray(obstacles, dtype=float)
     valid = np.ascontiguousarray(valid, dtype=np.bool_)
     lx = np.empty_like(x)
     lu = np.empty_like(u)
-    value = _stage_cost_py(cost, x, u, x_ref, u_ref, obstacles, valid, k)
-    _stage_gradient_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu)
+    value = _stage_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu)
     return value, lx, lu
 
 
@@ -226,8 +231,7 @@ def evaluate_terminal(cost: CostParams, x, x_ref, obstacles, valid, k: int):
     obstacles = np.ascontiguousarray(obstacles, dtype=float)
     valid = np.ascontiguousarray(valid, dtype=np.bool_)
     lx = np.empty_like(x)
-    value = _terminal_cost_py(cost, x, x_ref, obstacles, valid, k)
-    _terminal_gradient_py(cost, x, x_ref, obstacles, valid, k, lx)
+    value = _terminal_py(cost, x, x_ref, obstacles, valid, k, lx)
     return value, lx
 
 

@@ -5,13 +5,58 @@ vehicle*: from the point of the route nearest to the vehicle, marching along
 it at cruise speed. After an evasion the vehicle therefore rejoins the path and
 carries on at cruise speed, without racing to catch up with a clock.
 Past the last waypoint the final leg is extended.
+
+Along each leg the reference is the model's trim flight at cruise speed
+(``model.trim``): positions march along the leg, the other states and the
+reference input ``u_ref`` are those of the trim. For a model whose trim input
+is zero this is exactly the paper's ``1/2 u^T R u``; for the R-50 planning
+model the trim input holds the cruise speed against drag.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ._jit import kernel
+
+
+class Course(NamedTuple):
+    """The original course, compiled-side (build it with :func:`make_course`)."""
+
+    route: np.ndarray  # (W, 3) waypoints [m]
+    cruise_speed: float  # m/s
+    leg_states: np.ndarray  # (W-1, n) trim state of each leg (position part unused)
+    leg_inputs: np.ndarray  # (W-1, m) trim input of each leg
+
+
+def make_course(model, route, cruise_speed: float) -> Course:
+    """The :class:`Course` of ``route`` (W, 3) [m] flown at ``cruise_speed`` [m/s] by ``model``."""
+    route = np.ascontiguousarray(route, dtype=np.float64)
+    if route.ndim != 2 or route.shape[1] != 3 or route.shape[0] < 2:
+        raise ValueError("route must have shape (W, 3) with W >= 2")
+    states, inputs = [], []
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        leg = b - a
+        length = float(np.linalg.norm(leg))
+        direction = leg / length if length > 0 else np.array([1.0, 0.0, 0.0])
+        x, u = model.trim(a, cruise_speed * direction)
+        states.append(x)
+        inputs.append(u)
+    return Course(route=route, cruise_speed=float(cruise_speed),
+                  leg_states=np.ascontiguousarray(states, dtype=np.float64),
+                  leg_inputs=np.ascontiguousarray(inputs, dtype=np.float64))
+
+
+def reference_along(course: Course, model, position, dt: float, horizon: int):
+    """Python access to :func:`course_reference`: ``(x_ref (N+1, n), u_ref (N, m))``."""
+    x_ref = np.zeros((horizon + 1, model.n_states))
+    u_ref = np.zeros((horizon, model.n_inputs))
+    heading = -1 if model.heading_index is None else int(model.heading_index)
+    course_reference(course, np.ascontiguousarray(position, dtype=np.float64), float(dt),
+                     tuple(model.position_index), heading, x_ref, u_ref)
+    return x_ref, u_ref
 
 
 @kernel
@@ -49,43 +94,32 @@ def distance_to_course(route, position):
 
 
 @kernel
-def course_reference(route, cruise_speed, position, dt, position_index, velocity_index,
-                     heading_index, x_ref, u_ref):
-    """Fill the reference ``x_ref`` (N+1, n) and ``u_ref`` (N, m) along the route.
+def course_reference(course, position, dt, position_index, heading_index, x_ref, u_ref):
+    """Fill the reference ``x_ref`` (N+1, n) and ``u_ref`` (N, m) along the course.
 
     Parameters
     ----------
-    route : (W, 3) waypoints [m], W >= 2
-    cruise_speed : float [m/s]
+    course : Course
     position : (3,) current vehicle position [m]
     dt : float, MPC sample time [s]
-    position_index, velocity_index : 3-tuples of state indices
-    heading_index : int, heading state (-1: none); the reference heading is the course
-    x_ref, u_ref : outputs; states other than position, velocity and heading are 0,
-        and ``u_ref`` is 0 (the paper's 1/2 u^T R u)
+    position_index : 3-tuple of the position states
+    heading_index : int, heading state (-1: none); kept continuous (unwrapped)
+    x_ref, u_ref : outputs, the trim of the current leg with the position marched
+        along the route at cruise speed
     """
+    route = course.route
     segment, fraction, _ = _segment_projection(route, position)
     n_segments = route.shape[0] - 1
-    x_ref[:, :] = 0.0
-    u_ref[:, :] = 0.0
-    step = cruise_speed * dt
+    step = course.cruise_speed * dt
+    length = _leg_length(route, segment)
     for k in range(x_ref.shape[0]):
-        dx = route[segment + 1, 0] - route[segment, 0]
-        dy = route[segment + 1, 1] - route[segment, 1]
-        dz = route[segment + 1, 2] - route[segment, 2]
-        length = np.sqrt(dx * dx + dy * dy + dz * dz)
-        ux = dx / length if length > 0 else 0.0
-        uy = dy / length if length > 0 else 0.0
-        uz = dz / length if length > 0 else 0.0
+        x_ref[k, :] = course.leg_states[segment]
+        if k < u_ref.shape[0]:
+            u_ref[k, :] = course.leg_inputs[segment]
         for a in range(3):
             x_ref[k, position_index[a]] = route[segment, a] + fraction * (
                 route[segment + 1, a] - route[segment, a])
-        x_ref[k, velocity_index[0]] = cruise_speed * ux
-        x_ref[k, velocity_index[1]] = cruise_speed * uy
-        x_ref[k, velocity_index[2]] = cruise_speed * uz
-        if heading_index >= 0:
-            x_ref[k, heading_index] = np.arctan2(uy, ux)
-        # advance one step along the route, moving to later segments as needed
+        # advance one step along the route, moving to later legs as needed
         remaining = step
         while remaining > 0.0:
             left = (1.0 - fraction) * length
@@ -96,11 +130,7 @@ def course_reference(route, cruise_speed, position, dt, position_index, velocity
                 remaining -= left
                 segment += 1
                 fraction = 0.0
-                dx = route[segment + 1, 0] - route[segment, 0]
-                dy = route[segment + 1, 1] - route[segment, 1]
-                dz = route[segment + 1, 2] - route[segment, 2]
-                length = np.sqrt(dx * dx + dy * dy + dz * dz)
-    # the heading reference must be continuous for the wrapped error; keep it unwrapped
+                length = _leg_length(route, segment)
     if heading_index >= 0:
         for k in range(1, x_ref.shape[0]):
             d = x_ref[k, heading_index] - x_ref[k - 1, heading_index]
@@ -109,6 +139,14 @@ def course_reference(route, cruise_speed, position, dt, position_index, velocity
             while d < -np.pi:
                 d += 2.0 * np.pi
             x_ref[k, heading_index] = x_ref[k - 1, heading_index] + d
+
+
+@kernel
+def _leg_length(route, segment):
+    dx = route[segment + 1, 0] - route[segment, 0]
+    dy = route[segment + 1, 1] - route[segment, 1]
+    dz = route[segment + 1, 2] - route[segment, 2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def straight_route(start, course_heading: float, length: float) -> np.ndarray:

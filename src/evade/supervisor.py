@@ -10,14 +10,21 @@ above ``sigma_c + release_margin`` for ``release_hold`` seconds; the critical
 flag clears above ``sigma_a + critical_release_margin``. On leaving, the course
 reference (always on) brings the vehicle back to its route.
 
-Tie-break (right-of-way rule): when EVASION is entered and the predicted
-closest approach lies within ``tie_tolerance`` of the host's course line (an
-exact or near head-on geometry, where the lateral gradient of eq. (8) vanishes
-and a gradient method would only brake into the bogey), the warm start is
-seeded with a turn to the *right* of the course: a lateral acceleration of
-``tie_accel`` until the predicted closest approach. Both aircraft of a
-symmetric encounter running the same rule therefore turn right and pass
-left-to-left, as the rules of the air prescribe, instead of mirroring each other.
+Tie-break (right-of-way rule): while in EVASION, if the predicted closest
+approach lies within ``tie_tolerance`` of the host's course line (an exact or
+near head-on geometry, where the lateral gradient of eq. (8) vanishes and a
+gradient method would only brake into the bogey), the rule acts on the
+planner's inputs, deterministically:
+
+* the predicted positions of that bogey are displaced by ``tie_offset`` to
+  the *left* of the host's course, so the gradient of eq. (8) points right;
+* on entering EVASION the warm start is also seeded with a turn to the right
+  (a lateral acceleration of ``tie_accel`` until the predicted closest approach).
+
+As soon as the host's plan clears the tie band the true predictions are used
+again. Both aircraft of a symmetric encounter running the same rule turn right
+and pass left-to-left, as the rules of the air prescribe, instead of mirroring
+each other. ``tie_accel = 0`` and ``tie_offset = 0`` switch the rule off.
 """
 
 from __future__ import annotations
@@ -46,13 +53,14 @@ class SupervisorParams(NamedTuple):
     critical_gain_factor: float  # proximity gain multiplier below sigma_a
     tie_tolerance: float  # m, lateral miss below which the geometry counts as a tie
     tie_accel: float  # m/s^2, lateral acceleration of the right-turn seed
+    tie_offset: float  # m, leftward displacement of a tied bogey's prediction
 
 
 def default_supervisor_params(**changes) -> SupervisorParams:
     """Paper thresholds (sigma_c = 50 m, sigma_a = 10 m) and chosen hysteresis."""
     values = dict(caution_radius=50.0, safety_radius=10.0, release_margin=5.0,
                   release_hold=1.0, critical_release_margin=3.0, critical_gain_factor=3.0,
-                  tie_tolerance=1.0, tie_accel=2.0)
+                  tie_tolerance=1.0, tie_accel=2.0, tie_offset=2.0)
     values.update(changes)
     return SupervisorParams(**{k: float(v) for k, v in values.items()})
 
@@ -127,16 +135,19 @@ def supervise(params, state, separation, dt):
 
 @kernel
 def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_index,
-                      obstacles, valid):
-    """Apply the right-of-way rule to the warm start ``U`` (N, m) if the geometry is a tie.
+                      obstacles, valid, seed):
+    """Apply the right-of-way rule (module doc) if the geometry is a tie.
 
-    The lateral direction is taken from the reference course velocity. The
-    seed acts on the first two inputs as a horizontal acceleration (models
-    whose first two inputs are not the horizontal acceleration should set
-    ``tie_accel = 0``). Returns ``True`` when the seed was applied.
+    Displaces the tied bogey's predictions ``obstacles`` (B, N+1, 3) in place
+    and, when ``seed`` is true (on entering EVASION), adds the right-turn seed
+    to the warm start ``U`` (N, m), acting on the first two inputs as a
+    horizontal acceleration. The lateral direction comes from the reference
+    course velocity. Returns ``True`` when the rule acted.
     """
+    if params.tie_accel <= 0.0 and params.tie_offset <= 0.0:
+        return False
     distance, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
-    if bogey < 0 or params.tie_accel <= 0.0:
+    if bogey < 0:
         return False
     vx = x_ref[0, velocity_index[0]]
     vy = x_ref[0, velocity_index[1]]
@@ -154,9 +165,12 @@ def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_in
                + (obstacles[bogey, step, 1] - plan[step, position_index[1]]) * right_y)
     if abs(lateral) > params.tie_tolerance:
         return False
-    last = max(step, 1)
-    for k in range(min(last, U.shape[0])):
-        U[k, 0] += params.tie_accel * right_x
-        U[k, 1] += params.tie_accel * right_y
-        model_project(model, U[k])
+    for k in range(obstacles.shape[1]):
+        obstacles[bogey, k, 0] -= params.tie_offset * right_x
+        obstacles[bogey, k, 1] -= params.tie_offset * right_y
+    if seed:
+        for k in range(min(max(step, 1), U.shape[0])):
+            U[k, 0] += params.tie_accel * right_x
+            U[k, 1] += params.tie_accel * right_y
+            model_project(model, U[k])
     return True

@@ -27,7 +27,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..clock import monotonic_ns
-from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient
+from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient, weight_arrays
 from ..vehicles.base import model_jacobians, model_project, model_step
 
 STATUS_CONVERGED = 0
@@ -97,12 +97,13 @@ def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) -> W
 def rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
     """Roll eq. (1) forward from ``x0`` under ``U`` into ``X``; return V of eq. (4)."""
     N = U.shape[0]
+    q, r, qf = weight_arrays(cost)
     X[0, :] = x0
     value = 0.0
     for k in range(N):
-        value += stage_cost(cost, X[k], U[k], x_ref[k], u_ref[k], obstacles, valid, k)
+        value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k)
         model_step(model, X[k], U[k], X[k + 1])
-    value += terminal_cost(cost, X[N], x_ref[N], obstacles, valid, N)
+    value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N)
     return value
 
 
@@ -118,9 +119,10 @@ def costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, gr
     B = work.B
     lx = work.lx
     lu = work.lu
-    terminal_gradient(cost, X[N], x_ref[N], obstacles, valid, N, lam_next)
+    q, r, qf = weight_arrays(cost)
+    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next)
     for k in range(N - 1, -1, -1):
-        stage_gradient(cost, X[k], U[k], x_ref[k], u_ref[k], obstacles, valid, k, lx, lu)
+        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu)
         model_jacobians(model, X[k], U[k], A, B)
         for j in range(m):
             acc = lu[j]

@@ -103,18 +103,27 @@ class ReferenceResult:
     max_defect: float = 0.0
 
     @property
+    def message(self) -> str:
+        """IPOPT's return status (the name :class:`PlanResult` uses)."""
+        return self.status
+
+    @property
     def cost_mismatch(self) -> float:
         """``|cost - cost_check| / max(1, |cost_check|)``."""
         return abs(self.cost - self.cost_check) / max(1.0, abs(self.cost_check))
 
 
-def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles, valid, k):
-    """``_state_cost`` of :mod:`evade.cost` with CasADi expressions."""
+def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):
+    """``_state_cost`` of :mod:`evade.cost` with CasADi expressions.
+
+    ``x_ref`` (n,) and ``obstacles`` (3, B) (the valid bogeys' positions at this
+    step) may be symbols or numbers.
+    """
     value = 0
     for i, w in enumerate(weights):
         if w == 0.0:
             continue
-        e = x[i] - float(x_ref[i])
+        e = x[i] - x_ref[i]
         if i == cost.heading_index:
             e = ca.atan2(ca.sin(e), ca.cos(e))
         value += 0.5 * w * e * e
@@ -130,15 +139,13 @@ def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles, valid, k):
         below_floor = ca.fmax(0, cost.altitude_floor - x[pi[2]])
         value += 0.5 * cost.admissible_weight * (
             over_speed**2 + over_climb**2 + over_descent**2 + below_floor**2)
-    # eq. (8), per valid bogey at its predicted position of step k
+    # eq. (8), per valid bogey at its predicted position of this step
     if cost.proximity_gain != 0.0:
         g = cost.proximity_shape
-        for l in range(obstacles.shape[0]):
-            if not valid[l]:
-                continue
-            dx = x[pi[0]] - float(obstacles[l, k, 0])
-            dy = x[pi[1]] - float(obstacles[l, k, 1])
-            dz = x[pi[2]] - float(obstacles[l, k, 2])
+        for l in range(obstacles.shape[1]):
+            dx = x[pi[0]] - obstacles[0, l]
+            dy = x[pi[1]] - obstacles[1, l]
+            dz = x[pi[2]] - obstacles[2, l]
             penalty = 1 / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz
                            + cost.proximity_epsilon)
             if cost.proximity_radius > 0.0:
@@ -180,18 +187,34 @@ def build_reference_nlp(problem, x0):
     model, cost = problem.model, problem.cost
     N, n, m = problem.horizon, model.n_states, model.n_inputs
     x0 = np.asarray(x0, dtype=float)
-    obstacles, valid = problem.obstacles, problem.valid
-    u_sym = ca.SX.sym("u", m)
-    u_lower, u_upper, input_rows = _input_rows(ca, model, u_sym, m)
+    valid = np.flatnonzero(problem.valid)
+    obstacles = problem.obstacles[valid]  # (B_valid, N+1, 3)
+
+    # one symbolic stage, terminal, dynamics and input-constraint function,
+    # called once per step (CasADi inlines SX functions called on SX arguments)
+    xs, us = ca.SX.sym("x", n), ca.SX.sym("u", m)
+    xr, ur = ca.SX.sym("x_ref", n), ca.SX.sym("u_ref", m)
+    ob = ca.SX.sym("eta", 3, len(valid))
+    R = cost.input_weight
+    stage = _symbolic_state_cost(ca, cost, cost.state_weight, xs, xr, ob)
+    for j in range(m):
+        if R[j] != 0.0:
+            stage += 0.5 * R[j] * (us[j] - ur[j]) ** 2
+    stage_fn = ca.Function("L", [xs, us, xr, ur, ob], [stage])
+    terminal_fn = ca.Function("F", [xs, xr, ob], [_symbolic_state_cost(
+        ca, cost, cost.terminal_weight, xs, xr, ob)])
+    step_fn = ca.Function("f", [xs, us], [model.casadi_step(xs, us)])
+    u_lower, u_upper, input_rows = _input_rows(ca, model, us, m)
+    rows_fn = ca.Function("h", [us], [ca.vertcat(*(e for e, _, _ in input_rows))]) \
+        if input_rows else None
 
     U = [ca.SX.sym(f"u{k}", m) for k in range(N)]
-    X = [ca.DM(x0)] + [ca.SX.sym(f"x{k + 1}", n) for k in range(N)]
+    X = [ca.SX(ca.DM(x0))] + [ca.SX.sym(f"x{k + 1}", n) for k in range(N)]
     w, lbx, ubx, g, lbg, ubg = [], [], [], [], [], []
     iu = np.zeros((N, m), dtype=int)
     ix = np.zeros((N, n), dtype=int)
     offset = 0
     f = 0
-    R = cost.input_weight
     for k in range(N):
         w.append(U[k])
         lbx.extend(u_lower)
@@ -203,24 +226,15 @@ def build_reference_nlp(problem, x0):
         ubx.extend([np.inf] * n)
         ix[k] = np.arange(offset, offset + n)
         offset += n
-        # stage cost L_k(x_k, u_k)
-        f += _symbolic_state_cost(ca, cost, cost.state_weight, X[k], problem.x_ref[k],
-                                  obstacles, valid, k)
-        for j in range(m):
-            if R[j] != 0.0:
-                e = U[k][j] - float(problem.u_ref[k, j])
-                f += 0.5 * R[j] * e * e
-        # dynamics (eq. 1) and admissible inputs (eq. 6)
-        g.append(model.casadi_step(X[k], U[k]) - X[k + 1])
+        f += stage_fn(X[k], U[k], problem.x_ref[k], problem.u_ref[k], obstacles[:, k, :].T)
+        g.append(step_fn(X[k], U[k]) - X[k + 1])  # eq. (1)
         lbg.extend([0.0] * n)
         ubg.extend([0.0] * n)
-        if input_rows:
-            substitute = [ca.substitute(expr, u_sym, U[k]) for expr, _, _ in input_rows]
-            g.append(ca.vertcat(*substitute))
+        if rows_fn is not None:  # eq. (6), rows that are not plain bounds
+            g.append(rows_fn(U[k]))
             lbg.extend(lo for _, lo, _ in input_rows)
             ubg.extend(hi for _, _, hi in input_rows)
-    f += _symbolic_state_cost(ca, cost, cost.terminal_weight, X[N], problem.x_ref[N],
-                              obstacles, valid, N)
+    f += terminal_fn(X[N], problem.x_ref[N], obstacles[:, N, :].T)
     nlp = {"x": ca.vertcat(*w), "f": f, "g": ca.vertcat(*g)}
     bounds = dict(lbx=np.array(lbx), ubx=np.array(ubx), lbg=np.array(lbg), ubg=np.array(ubg),
                   iu=iu, ix=ix)

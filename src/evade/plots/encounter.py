@@ -31,6 +31,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch  # noqa: E402
 
 DPI = 130
+FIG_WIDTH = 13.0  # in
+MAP_WIDTH = 9.4  # in, the width the map panel gets next to its legend
 
 COLOR_NORMAL = "#1f77b4"
 COLOR_EVASION = "#ff7f0e"
@@ -121,8 +123,9 @@ def _direction_arrow(ax, track, color, start: int = 0):
                 zorder=6)
 
 
-def _map_limits(result, closest, caution):
-    """Data limits that hold the host track and the approach of every bogey."""
+def _map_limits(result, closest, sigma_a):
+    """Data limits ``(x0, x1, y0, y1)`` that hold the host track, the approach of every
+    bogey and the sigma_a circle at the minimum separation."""
     points = [np.asarray(result.host_position)[:, :2]]
     separation = np.asarray(result.separation)
     bogeys = np.asarray(result.bogey_position)
@@ -132,14 +135,39 @@ def _map_limits(result, closest, caution):
     if closest is not None:
         k, l = closest
         centre = bogeys[k, l, :2]
-        points.append(centre + np.array([[-caution, -caution], [caution, caution]]))
+        reach = 1.6 * sigma_a
+        points.append(centre + np.array([[-reach, -reach], [reach, reach]]))
     points = np.concatenate([p for p in points if len(p)])
     low, high = points.min(axis=0), points.max(axis=0)
     pad = 0.05 * max(float(np.max(high - low)), 10.0)
-    return (low[0] - pad, high[0] + pad), (low[1] - pad, high[1] + pad)
+    return low[0] - pad, high[0] + pad, low[1] - pad, high[1] + pad
 
 
-def _draw_map(ax, result, closest):
+def _fit_aspect(limits, width, min_height, max_height):
+    """Height [in] of a map ``width`` inches wide, and limits widened to that box at 1:1."""
+    x0, x1, y0, y1 = limits
+    dx, dy = x1 - x0, y1 - y0
+    height = float(np.clip(width * dy / dx, min_height, max_height))
+    if dy / dx < height / width:
+        grow = 0.5 * (dx * height / width - dy)
+        y0, y1 = y0 - grow, y1 + grow
+    else:
+        grow = 0.5 * (dy * width / height - dx)
+        x0, x1 = x0 - grow, x1 + grow
+    return height, (x0, x1, y0, y1)
+
+
+def _label_point(centre, radius, limits):
+    """A point on the circle (``centre``, ``radius``) inside ``limits``, lower right first."""
+    x0, x1, y0, y1 = limits
+    for angle in (-0.8, 0.8, -2.35, 2.35, -1.57, 1.57, 0.0, math.pi):
+        point = centre + radius * np.array([math.cos(angle), math.sin(angle)])
+        if x0 < point[0] < x1 and y0 < point[1] < y1:
+            return point
+    return centre + radius * np.array([math.cos(-0.8), math.sin(-0.8)])
+
+
+def _draw_map(ax, result, closest, limits):
     scenario = result.scenario
     sigma_c = scenario.supervisor.caution_radius
     sigma_a = scenario.supervisor.safety_radius
@@ -159,7 +187,7 @@ def _draw_map(ax, result, closest):
     for k in picks:
         plan = np.asarray(result.plans[k])
         color = palette[classes[k]] if k < len(classes) else COLOR_NORMAL
-        ax.plot(plan[:, 0], plan[:, 1], "-", color=color, lw=0.9, alpha=0.45, zorder=2)
+        ax.plot(plan[:, 0], plan[:, 1], "-", color=color, lw=1.1, alpha=0.5, zorder=2)
         ax.plot(plan[-1, 0], plan[-1, 1], ".", color=color, ms=4, alpha=0.6, zorder=2)
     if len(picks):
         horizon = result.scenario.planner.horizon * result.scenario.planner.dt
@@ -203,17 +231,22 @@ def _draw_map(ax, result, closest):
                                            (sigma_a, "--", 0.6, "σa")):
             ax.add_patch(Circle(bp, radius, fill=False, ls=style, lw=1.0, color=color,
                                 alpha=alpha, zorder=2))
-            ax.annotate(f"{name} = {radius:g} m", xy=(bp[0], bp[1] + radius), ha="center",
-                        va="bottom", fontsize=8, color=color, alpha=0.9)
+            edge = _label_point(bp, radius, limits)
+            ax.annotate(f"{name} = {radius:g} m", xy=edge, xytext=(3, -3),
+                        textcoords="offset points", ha="left", va="top", fontsize=8,
+                        color=color, alpha=0.9, annotation_clip=True)
         ax.add_patch(Circle(bp, r_col, color=COLOR_COLLISION, alpha=0.15, lw=0, zorder=2))
         ax.plot([hp[0], bp[0]], [hp[1], bp[1]], ":", color="k", lw=1.4, zorder=6)
         ax.plot(*hp, "*", color="k", mfc=COLOR_EVASION if classes[min(k, len(classes) - 1)]
                 else COLOR_NORMAL, ms=13, mew=0.8, zorder=7)
         ax.plot(*bp, "X", color="k", mfc=color, ms=10, mew=0.8, zorder=7)
         distance = float(np.linalg.norm(host[k] - bogeys[k, l]))
+        away = hp - bp
+        away = away / max(float(np.hypot(*away)), 1e-9) if np.any(away) else np.array([0, 1])
         ax.annotate(f"min {distance:.1f} m\nt = {result.time[k]:.1f} s",
-                    xy=(hp + bp) / 2, xytext=(12, -28), textcoords="offset points",
-                    fontsize=8.5, ha="left",
+                    xy=hp, xytext=tuple(30.0 * away), textcoords="offset points",
+                    fontsize=8.5, ha="left" if away[0] >= -0.3 else "right",
+                    va="bottom" if away[1] >= 0 else "top",
                     bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.6", alpha=0.9),
                     arrowprops=dict(arrowstyle="-", color="0.4", lw=0.8), zorder=8)
         handles += [Line2D([], [], ls=":", color="k", marker="*", ms=9,
@@ -223,9 +256,11 @@ def _draw_map(ax, result, closest):
                     Patch(color=COLOR_COLLISION, alpha=0.25,
                           label=f"collision radius {r_col:g} m")]
 
-    xlim, ylim = _map_limits(result, closest, sigma_c)
-    ax.set_xlim(*xlim)
-    ax.set_ylim(*ylim)
+    ax.set_xlim(limits[0], limits[1])
+    ax.set_ylim(limits[2], limits[3])
+    # let the 1:1 aspect widen these limits to fill the panel (autoscale back on, so
+    # matplotlib does not warn about "fixed" limits; nothing is added afterwards)
+    ax.set_autoscale_on(True)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
@@ -264,7 +299,6 @@ def _draw_distance(ax, result, closest):
         shown = np.where(finite, predicted, np.nan)
         ax.plot(time[:len(shown)], shown, ":", color="0.35", lw=1.2,
                 label="predicted min. over horizon", zorder=2)
-        values.append(predicted[finite])
     transform = ax.get_yaxis_transform()
     for value, name, color, style in thresholds:
         ax.axhline(value, color=color, ls=style, lw=1.3, zorder=1)
@@ -288,7 +322,8 @@ def _draw_distance(ax, result, closest):
     ax.yaxis.set_minor_formatter(ticker.NullFormatter())
     ax.set_ylabel("distance [m] (log)")
     ax.tick_params(labelbottom=False)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _draw_modes(ax, result):
@@ -376,8 +411,13 @@ def _title(result) -> tuple[str, str]:
 def plot_encounter(result, path=None) -> Figure:
     """The encounter figure of ``result``; written as PNG (dpi 130) to ``path`` if given."""
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(13.0, 12.0), layout="constrained")
-        grid = fig.add_gridspec(4, 1, height_ratios=[5.2, 3.2, 0.42, 1.8])
+        closest = _closest(result)
+        map_height, limits = _fit_aspect(
+            _map_limits(result, closest, result.scenario.supervisor.safety_radius),
+            width=MAP_WIDTH, min_height=3.2, max_height=7.0)
+        heights = [map_height, 3.2, 0.42, 1.8]
+        fig = Figure(figsize=(FIG_WIDTH, sum(heights) + 2.4), layout="constrained")
+        grid = fig.add_gridspec(4, 1, height_ratios=heights)
         ax_map = fig.add_subplot(grid[0])
         ax_dist = fig.add_subplot(grid[1])
         ax_mode = fig.add_subplot(grid[2], sharex=ax_dist)
@@ -387,8 +427,7 @@ def plot_encounter(result, path=None) -> Figure:
         ax_mode.set_label("mode")
         ax_alt.set_label("altitude")
 
-        closest = _closest(result)
-        _draw_map(ax_map, result, closest)
+        _draw_map(ax_map, result, closest, limits)
         _draw_distance(ax_dist, result, closest)
         _draw_modes(ax_mode, result)
         _draw_altitude(ax_alt, result)
@@ -401,10 +440,9 @@ def plot_encounter(result, path=None) -> Figure:
         ax_mode.set_title("(c) supervisor mode", loc="left", fontsize=10)
         ax_alt.set_title("(d) altitude and route deviation", loc="left", fontsize=10)
         collision = bool(result.metrics.collision)
-        fig.suptitle(f"{head}\n", fontsize=14.5, fontweight="bold",
+        fig.suptitle(head, fontsize=14.5, fontweight="bold",
                      color=COLOR_COLLISION if collision else "black")
-        fig.text(0.5, 0.985, "\n\n" + sub, ha="center", va="top", fontsize=10,
-                 color="0.25")
+        ax_map.set_title(sub, loc="right", fontsize=9, fontweight="normal", color="0.3")
         if path is not None:
             path = Path(path)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -126,8 +126,8 @@ def _record_state(vehicle, rec, traffic_position, route, x_plant, y, k):
 
 
 @kernel
-def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cruise_speed,
-        wind, traffic, x_plant0, U, work, table, rec):
+def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, course, wind, traffic,
+        x_plant0, U, work, table, rec):
     """Fly the closed loop; fill ``rec``. Returns ``(steps_flown, end_reason)``.
 
     ``U`` (N, m) is the initial warm start and ends as the last plan's inputs;
@@ -158,13 +158,13 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cr
     host_position = np.zeros(3)
     plant_output(vehicle.plant, x_plant, y)
     _truth(traffic, 0.0, truth)
-    _record_state(vehicle, rec, truth, route, x_plant, y, 0)
+    _record_state(vehicle, rec, truth, course.route, x_plant, y, 0)
     rec.time[0] = 0.0
     x0[:] = y
     rollout_cost(vehicle.planning, costs.normal, x0, U, x_ref, u_ref, predicted, valid, plan)
     end_reason = END_TIME_LIMIT
     steps = 0
-    final_point = route[route.shape[0] - 1]
+    final_point = course.route[course.route.shape[0] - 1]
     for k in range(settings.n_steps):
         started = monotonic_ns()
         t = k * dt
@@ -173,8 +173,8 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cr
         detect(sensor, host_position, truth, detected, measurements)
         update_tracks(tracker, table, t, dt, detected, measurements)
         predict_bogeys(settings.prediction_mode, table, t, dt, N, predicted, valid)
-        course_reference(route, cruise_speed, host_position, dt, vehicle.position_index,
-                         vehicle.velocity_index, vehicle.heading_index, x_ref, u_ref)
+        course_reference(course, host_position, dt, vehicle.position_index,
+                         vehicle.heading_index, x_ref, u_ref)
         # where the plan starts: the previous plan's prediction, unless the plant left it
         x0[:] = y
         if settings.plan_from_plan and k > 0:
@@ -186,10 +186,10 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cr
         separation, _, _ = predicted_separation(plan, vehicle.position_index, predicted, valid)
         entered = supervise(supervisor, mode_state, separation, dt)
         tie = False
-        if entered:
+        if mode_state[0] == MODE_EVASION:
             tie = break_head_on_tie(supervisor, vehicle.planning, plan, U, x_ref,
                                     vehicle.position_index, vehicle.velocity_index,
-                                    predicted, valid)
+                                    predicted, valid, entered)
         if mode_state[0] == MODE_EVASION:
             cost = costs.critical if mode_state[1] == 1.0 else costs.evasion
         else:
@@ -228,7 +228,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, route, cr
         plan[N, :] = work.X[N]
         t_next = (k + 1) * dt
         _truth(traffic, t_next, truth)
-        _record_state(vehicle, rec, truth, route, x_plant, y, k + 1)
+        _record_state(vehicle, rec, truth, course.route, x_plant, y, k + 1)
         rec.time[k + 1] = t_next
         rec.step_time[k] = (monotonic_ns() - started) * 1e-9
         steps = k + 1

@@ -101,7 +101,7 @@ def compute_metrics(time, host_position, bogey_position, course_deviation, comma
         control_effort=effort,
         evasion_activations=activations,
         evasion_time_s=float(np.count_nonzero(evading) * dt),
-        tie_breaks=int(np.count_nonzero(tie_break)),
+        tie_breaks=int(np.count_nonzero(tie_break[1:] & ~tie_break[:-1]) + tie_break[:1].sum()),
         solve_ms_median=float(np.median(solve_ms)) if steps else math.nan,
         solve_ms_p95=float(np.percentile(solve_ms, 95)) if steps else math.nan,
         solve_ms_max=float(np.max(solve_ms)) if steps else math.nan,

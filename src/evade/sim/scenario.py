@@ -95,6 +95,7 @@ class SupervisorSpec(_Strict):
     critical_gain_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
     tie_tolerance: NonNegative = 1.0
     tie_accel: NonNegative = 2.0
+    tie_offset: NonNegative = 2.0
 
     @model_validator(mode="after")
     def _ordered(self):

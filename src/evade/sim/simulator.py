@@ -9,7 +9,7 @@ import numpy as np
 
 from ..control import tracking_gain
 from ..cost import build_cost
-from ..course import straight_route
+from ..course import make_course, straight_route
 from ..frames import heading_from_compass_deg
 from ..optim.kernels import make_workspace
 from ..optim.solver import default_settings, input_scale
@@ -184,7 +184,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
         release_margin=sup.release_margin, release_hold=sup.release_hold,
         critical_gain_factor=sup.critical_gain_factor, tie_tolerance=sup.tie_tolerance,
-        tie_accel=sup.tie_accel)
+        tie_accel=sup.tie_accel, tie_offset=sup.tie_offset)
     critical = evasion.replace(proximity_gain=evasion.proximity_gain * sup.critical_gain_factor)
     costs = ModeCosts(normal=build_cost(model, normal), evasion=build_cost(model, evasion),
                       critical=build_cost(model, critical))
@@ -234,8 +234,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     )
     return dict(
         settings=settings, vehicle=vehicle, costs=costs, solver=solver, supervisor=supervisor,
-        sensor=sensor, tracker=tracker, route=np.ascontiguousarray(route),
-        cruise_speed=float(cruise), wind=np.asarray(scenario.plant.wind, dtype=float),
+        sensor=sensor, tracker=tracker, course=make_course(model, route, cruise), wind=np.asarray(scenario.plant.wind, dtype=float),
         traffic=Traffic(start=starts, velocity=velocities), x_plant0=plant.lift(y0),
         U=np.tile(u0, (N, 1)), work=make_workspace(n, m, N, input_scale(model)),
         table=new_track_table(B), rec=rec,
@@ -266,7 +265,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
         detected=rec.detected[:S], tracked=rec.tracked[:S],
         course_deviation=rec.course_deviation[:S + 1], iterations=rec.iterations[:S],
         solver_status=rec.solver_status[:S], plan_cost=rec.plan_cost[:S],
-        solve_time=rec.solve_time[:S], step_time=rec.step_time[:S], route=args["route"],
+        solve_time=rec.solve_time[:S], step_time=rec.step_time[:S], route=args["course"].route,
         plans=rec.plans[:S] if record_plans else None,
         plan_inputs=rec.plan_inputs[:S] if record_plans else None,
         plan_start=rec.plan_start[:S] if record_plans else None,
