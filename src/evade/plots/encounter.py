@@ -1,4 +1,4 @@
-"""The encounter figure of one closed-loop run.
+"""The encounter figure of one closed-loop run (matplotlib, Agg canvas, no pyplot).
 
 Panels (all read from a :class:`~evade.sim.SimulationResult`):
 
@@ -20,15 +20,13 @@ import math
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg", force=False)
-
-import numpy as np  # noqa: E402
-from matplotlib import ticker  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Circle, Patch  # noqa: E402
+import numpy as np
+from matplotlib import ticker
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
 
 DPI = 130
 FIG_WIDTH = 13.0  # in
@@ -416,7 +414,9 @@ def plot_encounter(result, path=None) -> Figure:
             _map_limits(result, closest, result.scenario.supervisor.safety_radius),
             width=MAP_WIDTH, min_height=3.2, max_height=7.0)
         heights = [map_height, 3.2, 0.42, 1.8]
+        # a bare Figure on an Agg canvas: no pyplot, no global backend switch, no display
         fig = Figure(figsize=(FIG_WIDTH, sum(heights) + 2.4), layout="constrained")
+        FigureCanvasAgg(fig)
         grid = fig.add_gridspec(4, 1, height_ratios=heights)
         ax_map = fig.add_subplot(grid[0])
         ax_dist = fig.add_subplot(grid[1])
