@@ -73,7 +73,10 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
         ref_ms.append(reference.solve_time * 1e3)
     ours_a, theirs_a = np.array(ours), np.array(theirs)
     solve_ms = timed.solve_time * 1e3
-    per_solve_gap = 100.0 * (ours_a - theirs_a) / np.maximum(np.abs(theirs_a), 1e-12)
+    # per-solve relative gaps are reported where the cost is not ~0 (V >= 1), since a
+    # gap of 1e-10 on a cost of 1e-9 in cruise is meaningless as a percentage
+    significant = np.abs(theirs_a) >= 1.0
+    per_solve_gap = 100.0 * (ours_a - theirs_a)[significant] / np.abs(theirs_a[significant])
     median = float(np.median(solve_ms))
     return {
         "scenario": name,
@@ -90,6 +93,7 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
         "cost_gap_pct": float(100.0 * (ours_a.sum() / theirs_a.sum() - 1.0)),
         "cost_gap_pct_median_per_solve": float(np.median(per_solve_gap)),
         "cost_gap_pct_max_per_solve": float(np.max(per_solve_gap)),
+        "cost_gap_abs_max": float(np.max(ours_a - theirs_a)),
         "realtime_factor": timed.metrics.realtime_factor,
         "min_separation_m": timed.metrics.min_separation_m,
     }

@@ -83,7 +83,7 @@ class PlannerSpec(_Strict):
     plan_from: Literal["plan", "measured"] = "plan"
     max_iterations: Annotated[int, Field(ge=0, le=100000)] = 60
     tolerance: Positive = 1e-3
-    cost_tolerance: NonNegative = 1e-5
+    cost_tolerance: NonNegative = 1e-6
     time_budget_ms: NonNegative = 10.0
 
 

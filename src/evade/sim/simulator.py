@@ -234,7 +234,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     )
     return dict(
         settings=settings, vehicle=vehicle, costs=costs, solver=solver, supervisor=supervisor,
-        sensor=sensor, tracker=tracker, course=make_course(model, route, cruise), wind=np.asarray(scenario.plant.wind, dtype=float),
+        sensor=sensor, tracker=tracker, course=make_course(model, route, cruise),
+        wind=np.asarray(scenario.plant.wind, dtype=float),
         traffic=Traffic(start=starts, velocity=velocities), x_plant0=plant.lift(y0),
         U=np.tile(u0, (N, 1)), work=make_workspace(n, m, N, input_scale(model)),
         table=new_track_table(B), rec=rec,
