@@ -37,6 +37,36 @@ def _configure_cache() -> None:
 
 _configure_cache()
 
+
+def _tolerate_foreign_index_entries() -> None:
+    """Treat a cache index that names an unimportable model class as a cache miss.
+
+    A solver kernel specialised for a user's model stores that model's
+    parameter class in the kernel's cache index. numba 0.68 unpickles the whole
+    index on every load and raises if another process cannot import that
+    class (for example a model defined in a script or a test module). The
+    entry is useless to that process anyway, so it recompiles instead.
+    """
+    import pickle
+
+    from numba.core import caching
+
+    original = caching.IndexDataCacheFile._load_index
+    if getattr(original, "_evade_tolerant", False):
+        return
+
+    def load_index(self):
+        try:
+            return original(self)
+        except (ImportError, AttributeError, pickle.UnpicklingError, EOFError):
+            return {}
+
+    load_index._evade_tolerant = True
+    caching.IndexDataCacheFile._load_index = load_index
+
+
+_tolerate_foreign_index_entries()
+
 JIT_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": False}
 
 

@@ -6,7 +6,9 @@ times and the real-time factor of the whole loop (sensing, tracking, planning,
 control and plant). In the same run it re-solves a sample of the very problems
 the closed loop posed (same x0, reference, predictions and mode weights) with
 CasADi + IPOPT started from the same warm start, and reports IPOPT's time, the
-speed-up and the cost gap ``(sum V_gradient / sum V_ipopt - 1)`` in percent.
+speed-up on those same problems (median IPOPT time over the median of our solve
+times at the sampled steps, three quarters of which are EVASION steps) and the
+cost gap ``(sum V_gradient / sum V_ipopt - 1)`` in percent.
 These are measurements, never targets asserted by a test.
 """
 
@@ -63,7 +65,7 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
     recorded = simulate(scenario, record_plans=True)
     args, model = build_loop(scenario)
     costs = args["costs"]
-    ours, theirs, ref_ms = [], [], []
+    ours, theirs, ref_ms, our_ms = [], [], [], []
     for k in _reference_sample(recorded, n_reference):
         problem = _problem_at(recorded, k, costs, model)
         warm = np.vstack([recorded.plan_inputs[k - 1][1:], recorded.plan_inputs[k - 1][-1:]])
@@ -71,6 +73,7 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
         ours.append(problem.cost_of(recorded.plan_start[k], recorded.plan_inputs[k]))
         theirs.append(reference.cost)
         ref_ms.append(reference.solve_time * 1e3)
+        our_ms.append(recorded.solve_time[k] * 1e3)
     ours_a, theirs_a = np.array(ours), np.array(theirs)
     solve_ms = timed.solve_time * 1e3
     # per-solve relative gaps are reported where the cost is not ~0 (V >= 1), since a
@@ -89,7 +92,10 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
         "iterations_mean": float(np.mean(timed.iterations)),
         "reference_solves": len(ours),
         "reference_ms_median": float(np.median(ref_ms)),
-        "speedup": float(np.median(ref_ms) / median),
+        # the speed-up compares the same problems: IPOPT's time over ours at the sampled steps
+        "sample_solve_ms_median": float(np.median(our_ms)),
+        "speedup": float(np.median(ref_ms) / np.median(our_ms)),
+        "speedup_vs_all_solves": float(np.median(ref_ms) / median),
         "cost_gap_pct": float(100.0 * (ours_a.sum() / theirs_a.sum() - 1.0)),
         "cost_gap_pct_median_per_solve": float(np.median(per_solve_gap)),
         "cost_gap_pct_max_per_solve": float(np.max(per_solve_gap)),

@@ -28,7 +28,7 @@ import numpy as np
 from .._jit import kernel
 from ..clock import monotonic_ns
 from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient, weight_arrays
-from ..vehicles.base import model_jacobians, model_project, model_step
+from ..vehicles.base import model_project, model_step, model_vjp
 
 STATUS_CONVERGED = 0
 STATUS_MAX_ITERATIONS = 1
@@ -123,18 +123,12 @@ def costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, gr
     terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next)
     for k in range(N - 1, -1, -1):
         stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu)
-        model_jacobians(model, X[k], U[k], A, B)
+        # lam = A^T lam_next + dL/dx,  dV/du_k = B^T lam_next + dL/du
+        model_vjp(model, X[k], U[k], lam_next, lam, work.u_tmp, A, B)
         for j in range(m):
-            acc = lu[j]
-            for i in range(n):
-                acc += B[i, j] * lam_next[i]
-            gradient[k, j] = acc
+            gradient[k, j] = lu[j] + work.u_tmp[j]
         for c in range(n):
-            acc = lx[c]
-            for i in range(n):
-                acc += A[i, c] * lam_next[i]
-            lam[c] = acc
-        lam_next[:] = lam
+            lam_next[c] = lam[c] + lx[c]
 
 
 @kernel

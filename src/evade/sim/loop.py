@@ -45,6 +45,7 @@ class LoopSettings(NamedTuple):
     collision_radius: float  # m
     seed: int  # seed of the sensor noise and detection draws
     stop_at_destination: bool
+    avoidance: bool  # False: the supervisor never leaves NORMAL (the unequipped baseline)
 
 
 class Vehicle(NamedTuple):
@@ -184,7 +185,9 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, course, w
             if gap < settings.reset_distance:
                 x0[:] = plan[0]
         separation, _, _ = predicted_separation(plan, vehicle.position_index, predicted, valid)
-        entered = supervise(supervisor, mode_state, separation, dt)
+        entered = False
+        if settings.avoidance:
+            entered = supervise(supervisor, mode_state, separation, dt)
         tie = False
         if mode_state[0] == MODE_EVASION:
             tie = break_head_on_tie(supervisor, vehicle.planning, plan, U, x_ref,

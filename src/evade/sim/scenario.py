@@ -137,6 +137,7 @@ class Scenario(_Strict):
     duration_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 30.0
     collision_radius: Positive = 5.0  # m
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    avoidance: bool = True  # False: fly the course without evading (unequipped baseline)
     host: HostSpec = HostSpec()
     bogeys: list[BogeySpec] = []
     sensor: SensorSpec = SensorSpec()

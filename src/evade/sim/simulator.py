@@ -204,7 +204,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         prediction_mode=PREDICT_KALMAN if planner.prediction == "kalman" else PREDICT_EQ9,
         plan_from_plan=planner.plan_from == "plan", reset_distance=2.0,
         collision_radius=float(scenario.collision_radius), seed=int(scenario.seed),
-        stop_at_destination=True)
+        stop_at_destination=True, avoidance=bool(scenario.avoidance))
     vehicle = Vehicle(planning=model.params, plant=plant.params,
                       gain=np.ascontiguousarray(gain),
                       position_index=tuple(model.position_index),

@@ -23,6 +23,10 @@ Planning-model kernels (discrete time, one MPC sample ``dt`` per step):
     ``A[:, :] = df/dx`` (n, n), ``B[:, :] = df/du`` (n, m).
 ``project(p, u)``
     Saturate ``u`` in place onto the admissible input set (eq. 6).
+``vjp(p, x, u, lam, gx, gu)`` (optional)
+    ``gx[:] = A^T lam``, ``gu[:] = B^T lam``: the products the costate
+    recursion needs. Without it the solver forms them from ``jacobians``;
+    a model with sparse Jacobians registers it for speed.
 
 Plant kernels (the simulated vehicle, advanced over one control period):
 
@@ -50,16 +54,18 @@ _PLANT_KERNELS: dict[type, dict] = {}
 _DERIVATIVE_KERNELS: dict[type, dict] = {}
 
 
-def register_planning_model(params_class, *, step, jacobians, project):
+def register_planning_model(params_class, *, step, jacobians, project, vjp=None):
     """Register the compiled kernels of a planning model (see module docstring).
 
     Parameters
     ----------
     params_class : NamedTuple subclass, the model's parameter record type
     step, jacobians, project : numba njit functions with the signatures above
+    vjp : optional numba njit function, the costate products (module docstring)
     """
     _check_params_class(params_class)
-    _PLANNING_KERNELS[params_class] = {"step": step, "jacobians": jacobians, "project": project}
+    _PLANNING_KERNELS[params_class] = {"step": step, "jacobians": jacobians, "project": project,
+                                       "vjp": vjp}
 
 
 def register_plant(params_class, *, advance, output, lift):
@@ -115,6 +121,38 @@ plant_lift = _dispatcher(_PLANT_KERNELS, "lift")
 plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative")
 
 
+def model_vjp(params, x, u, lam, gx, gu, A, B):
+    """``gx = A^T lam``, ``gu = B^T lam`` (compiled code only; ``A``, ``B`` are scratch)."""
+    raise TypeError("model_vjp is only callable from compiled code")
+
+
+@overload(model_vjp)
+def _resolve_vjp(params, x, u, lam, gx, gu, A, B):
+    kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
+    if kernels is None:
+        return None
+    vjp = kernels["vjp"]
+    jacobians = kernels["jacobians"]
+    if vjp is not None:
+        def implementation(params, x, u, lam, gx, gu, A, B):
+            vjp(params, x, u, lam, gx, gu)
+        return implementation
+
+    def dense(params, x, u, lam, gx, gu, A, B):
+        jacobians(params, x, u, A, B)
+        for c in range(A.shape[1]):
+            acc = 0.0
+            for i in range(A.shape[0]):
+                acc += A[i, c] * lam[i]
+            gx[c] = acc
+        for j in range(B.shape[1]):
+            acc = 0.0
+            for i in range(B.shape[0]):
+                acc += B[i, j] * lam[i]
+            gu[j] = acc
+    return dense
+
+
 def planning_kernels(params_class) -> dict:
     """The registered planning kernels of ``params_class`` (KeyError if none)."""
     return _PLANNING_KERNELS[params_class]
@@ -145,6 +183,11 @@ def _call_jacobians(params, x, u, A, B):
 @kernel
 def _call_project(params, u):
     model_project(params, u)
+
+
+@kernel
+def _call_vjp(params, x, u, lam, gx, gu, A, B):
+    model_vjp(params, x, u, lam, gx, gu, A, B)
 
 
 @kernel
@@ -199,6 +242,16 @@ class VehicleModel:
         B = np.empty((self.n_states, self.n_inputs))
         _call_jacobians(self.params, _vec(x, self.n_states), _vec(u, self.n_inputs), A, B)
         return A, B
+
+    def vjp(self, x, u, lam) -> tuple[np.ndarray, np.ndarray]:
+        """``(A^T lam (n,), B^T lam (m,))`` as the costate recursion computes them."""
+        gx = np.empty(self.n_states)
+        gu = np.empty(self.n_inputs)
+        A = np.empty((self.n_states, self.n_states))
+        B = np.empty((self.n_states, self.n_inputs))
+        _call_vjp(self.params, _vec(x, self.n_states), _vec(u, self.n_inputs),
+                  _vec(lam, self.n_states), gx, gu, A, B)
+        return gx, gu
 
     def project(self, u) -> np.ndarray:
         """The saturated copy of ``u`` (m,) (eq. 6)."""

@@ -111,11 +111,38 @@ def rotorcraft_project(p, u):
     u[3] = min(max(u[3], -p.max_yaw_rate), p.max_yaw_rate)
 
 
+@kernel
+def rotorcraft_vjp(p, x, u, lam, gx, gu):
+    """``gx = A^T lam`` (9,), ``gu = B^T lam`` (4,) using the sparsity of the Jacobians."""
+    vx = x[3]
+    vy = x[4]
+    speed = np.sqrt(vx * vx + vy * vy)
+    inv = 1.0 / speed if speed > 1e-12 else 0.0
+    k = p.dt * p.drag
+    a33 = 1.0 - k * (speed + vx * vx * inv)
+    a34 = -k * (vx * vy * inv)
+    a44 = 1.0 - k * (speed + vy * vy * inv)
+    gx[0] = lam[0]
+    gx[1] = lam[1]
+    gx[2] = lam[2]
+    gx[3] = p.dt * lam[0] + a33 * lam[3] + a34 * lam[4]
+    gx[4] = p.dt * lam[1] + a34 * lam[3] + a44 * lam[4]
+    gx[5] = p.dt * lam[2] + (1.0 - p.alpha_climb) * lam[5]
+    gx[6] = p.dt * lam[3] + (1.0 - p.alpha_accel) * lam[6]
+    gx[7] = p.dt * lam[4] + (1.0 - p.alpha_accel) * lam[7]
+    gx[8] = lam[8]
+    gu[0] = p.alpha_accel * lam[6]
+    gu[1] = p.alpha_accel * lam[7]
+    gu[2] = p.alpha_climb * lam[5]
+    gu[3] = p.dt * lam[8]
+
+
 register_planning_model(
     RotorcraftPlanningParams,
     step=rotorcraft_step,
     jacobians=rotorcraft_jacobians,
     project=rotorcraft_project,
+    vjp=rotorcraft_vjp,
 )
 
 
