@@ -91,7 +91,8 @@ def test_tie_break_seeds_a_turn_to_the_right_of_the_course(course):
     model, plan, x_ref, obstacles = _head_on_geometry(course)
     U = np.zeros((50, 4))
     applied = break_head_on_tie(default_supervisor_params(), model.params, plan, U, x_ref,
-                                (0, 1, 2), (3, 4, 5), obstacles, np.array([True]), True)
+                                (0, 1, 2), (3, 4, 5), obstacles, np.array([True]), True,
+                                np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_))
     assert applied
     right = np.array([course[1], -course[0]])
     lateral = U[:, :2] @ right
@@ -110,7 +111,8 @@ def test_tie_break_leaves_asymmetric_geometry_alone():
     obstacles[0, :, 1] += 5.0  # the bogey passes 5 m to the left: no tie
     U = np.zeros((50, 4))
     applied = break_head_on_tie(default_supervisor_params(), model.params, plan, U, x_ref,
-                                (0, 1, 2), (3, 4, 5), obstacles, np.array([True]), True)
+                                (0, 1, 2), (3, 4, 5), obstacles, np.array([True]), True,
+                                np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_))
     assert not applied and not U.any()
     _, _, _, original = _head_on_geometry((1.0, 0.0))
     original[0, :, 1] += 5.0

@@ -11,20 +11,26 @@ flag clears above ``sigma_a + critical_release_margin``. On leaving, the course
 reference (always on) brings the vehicle back to its route.
 
 Tie-break (right-of-way rule): while in EVASION, if the predicted closest
-approach lies within ``tie_tolerance`` of the host's course line (an exact or
-near head-on geometry, where the lateral gradient of eq. (8) vanishes and a
-gradient method would only brake into the bogey), the rule acts on the
+approach with an intruder ahead lies within ``tie_tolerance`` of the host's
+course line (an exact or near head-on geometry, where the lateral gradient of
+eq. (8) vanishes and a gradient method would only brake into the bogey, or two
+cooperating vehicles would brake into a stand-off), the rule acts on the
 planner's inputs, deterministically:
 
-* the predicted positions of that bogey are displaced by ``tie_offset`` to
-  the *left* of the host's course, so the gradient of eq. (8) points right;
+* the tie is latched for that intruder until it is behind the host, and its
+  predicted positions are displaced by ``tie_offset`` to the *left* of the
+  host's course, so the gradient of eq. (8) points right;
 * on entering EVASION the warm start is also seeded with a turn to the right
-  (a lateral acceleration of ``tie_accel`` until the predicted closest approach).
+  (a lateral acceleration of ``tie_accel`` until the predicted closest approach);
+* a stand-off, where the host's speed along its course has fallen below
+  ``standoff_progress`` of the cruise speed (several symmetric vehicles whose
+  gradients cancel all brake into a stand-off), moves the host's course
+  reference ``standoff_offset`` to the right until EVASION ends, so
+  converging vehicles all keep right and circulate like a roundabout.
 
-As soon as the host's plan clears the tie band the true predictions are used
-again. Both aircraft of a symmetric encounter running the same rule turn right
-and pass left-to-left, as the rules of the air prescribe, instead of mirroring
-each other. ``tie_accel = 0`` and ``tie_offset = 0`` switch the rule off.
+Both aircraft of a symmetric encounter running the same rule turn right and
+pass left-to-left, as the rules of the air prescribe, instead of mirroring each
+other. ``tie_accel = tie_offset = standoff_offset = 0`` switch the rule off.
 """
 
 from __future__ import annotations
@@ -54,13 +60,16 @@ class SupervisorParams(NamedTuple):
     tie_tolerance: float  # m, lateral miss below which the geometry counts as a tie
     tie_accel: float  # m/s^2, lateral acceleration of the right-turn seed
     tie_offset: float  # m, leftward displacement of a tied bogey's prediction
+    standoff_progress: float  # speed along the course / cruise speed below which: stand-off
+    standoff_offset: float  # m, the course reference moves this far right in a stand-off
 
 
 def default_supervisor_params(**changes) -> SupervisorParams:
     """Paper thresholds (sigma_c = 50 m, sigma_a = 10 m) and chosen hysteresis."""
     values = dict(caution_radius=50.0, safety_radius=10.0, release_margin=5.0,
                   release_hold=1.0, critical_release_margin=3.0, critical_gain_factor=3.0,
-                  tie_tolerance=1.0, tie_accel=2.0, tie_offset=2.0)
+                  tie_tolerance=1.0, tie_accel=2.0, tie_offset=4.0,
+                  standoff_progress=0.3, standoff_offset=10.0)
     values.update(changes)
     return SupervisorParams(**{k: float(v) for k, v in values.items()})
 
@@ -135,19 +144,20 @@ def supervise(params, state, separation, dt):
 
 @kernel
 def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_index,
-                      obstacles, valid, seed):
-    """Apply the right-of-way rule (module doc) if the geometry is a tie.
+                      obstacles, valid, seed, latched, standoff):
+    """Apply the right-of-way rule (module doc) to a tied geometry.
 
-    Displaces the tied bogey's predictions ``obstacles`` (B, N+1, 3) in place
-    and, when ``seed`` is true (on entering EVASION), adds the right-turn seed
-    to the warm start ``U`` (N, m), acting on the first two inputs as a
-    horizontal acceleration. The lateral direction comes from the reference
-    course velocity. Returns ``True`` when the rule acted.
+    A tie is latched per intruder (``latched`` (B,) bool, updated in place) until
+    that intruder is behind the host, so the displacement holds through the
+    manoeuvre. Displaces a latched intruder's predictions ``obstacles``
+    (B, N+1, 3) in place and, when ``seed`` is true (on entering EVASION), adds
+    the right-turn seed to the warm start ``U`` (N, m), acting on the first two
+    inputs as a horizontal acceleration. A stand-off is latched in ``standoff``
+    (1,) bool and moves the course reference ``x_ref`` to the right. The
+    lateral direction comes from the reference course velocity. Returns
+    ``True`` when the rule acted.
     """
-    if params.tie_accel <= 0.0 and params.tie_offset <= 0.0:
-        return False
-    distance, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
-    if bogey < 0:
+    if params.tie_accel <= 0.0 and params.tie_offset <= 0.0 and params.standoff_offset <= 0.0:
         return False
     vx = x_ref[0, velocity_index[0]]
     vy = x_ref[0, velocity_index[1]]
@@ -158,19 +168,47 @@ def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_in
         speed = np.sqrt(vx * vx + vy * vy)
         if speed < 1e-6:
             return False
-    right_x = vy / speed
-    right_y = -vx / speed
-    # lateral miss of the predicted closest approach, positive to the right
-    lateral = ((obstacles[bogey, step, 0] - plan[step, position_index[0]]) * right_x
-               + (obstacles[bogey, step, 1] - plan[step, position_index[1]]) * right_y)
-    if abs(lateral) > params.tie_tolerance:
-        return False
-    for k in range(obstacles.shape[1]):
-        obstacles[bogey, k, 0] -= params.tie_offset * right_x
-        obstacles[bogey, k, 1] -= params.tie_offset * right_y
-    if seed:
-        for k in range(min(max(step, 1), U.shape[0])):
-            U[k, 0] += params.tie_accel * right_x
-            U[k, 1] += params.tie_accel * right_y
-            model_project(model, U[k])
-    return True
+    ahead_x = vx / speed
+    ahead_y = vy / speed
+    right_x = ahead_y
+    right_y = -ahead_x
+    p0 = position_index[0]
+    p1 = position_index[1]
+    # release ties with intruders that are now behind the host
+    for l in range(obstacles.shape[0]):
+        if latched[l] and (not valid[l] or (obstacles[l, 0, 0] - plan[0, p0]) * ahead_x
+                           + (obstacles[l, 0, 1] - plan[0, p1]) * ahead_y < 0.0):
+            latched[l] = False
+    distance, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
+    # a stand-off (the host has all but stopped, as symmetric cooperative vehicles do when
+    # every gradient cancels): keep right, by moving the course reference to the right
+    v0 = velocity_index[0]
+    v1 = velocity_index[1]
+    progress = plan[0, v0] * ahead_x + plan[0, v1] * ahead_y
+    if progress < params.standoff_progress * speed:
+        standoff[0] = True
+    if standoff[0]:
+        for k in range(x_ref.shape[0]):
+            x_ref[k, p0] += params.standoff_offset * right_x
+            x_ref[k, p1] += params.standoff_offset * right_y
+    if bogey >= 0 and not latched[bogey]:
+        # lateral miss of the predicted closest approach, positive to the right
+        lateral = ((obstacles[bogey, step, 0] - plan[step, p0]) * right_x
+                   + (obstacles[bogey, step, 1] - plan[step, p1]) * right_y)
+        ahead = ((obstacles[bogey, 0, 0] - plan[0, p0]) * ahead_x
+                 + (obstacles[bogey, 0, 1] - plan[0, p1]) * ahead_y)
+        if abs(lateral) <= params.tie_tolerance and ahead > 0.0:
+            latched[bogey] = True
+            if seed:
+                for k in range(min(max(step, 1), U.shape[0])):
+                    U[k, 0] += params.tie_accel * right_x
+                    U[k, 1] += params.tie_accel * right_y
+                    model_project(model, U[k])
+    acted = bool(standoff[0])
+    for l in range(obstacles.shape[0]):
+        if latched[l]:
+            acted = True
+            for k in range(obstacles.shape[1]):
+                obstacles[l, k, 0] -= params.tie_offset * right_x
+                obstacles[l, k, 1] -= params.tie_offset * right_y
+    return acted

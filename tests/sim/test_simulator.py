@@ -53,7 +53,8 @@ def test_mirrored_head_on_turns_right_too():
 
 def test_without_the_tie_break_the_gradient_only_brakes():
     plain = simulate(builtin_scenario("head-on").with_changes(
-        **{"supervisor.tie_accel": 0.0, "supervisor.tie_offset": 0.0}))
+        **{"supervisor.tie_accel": 0.0, "supervisor.tie_offset": 0.0,
+           "supervisor.standoff_offset": 0.0}))
     assert np.abs(plain.host_position[:, 1]).max() < 0.5  # no lateral escape in the exact tie
     assert plain.host_velocity[:, 0].min() < -1.0  # it brakes and backs away instead
 

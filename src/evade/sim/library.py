@@ -77,7 +77,54 @@ def _three_bogeys(profile="laser"):
     }
 
 
+def _two_uav(mode):
+    """The flight test of Fig. 7-8: two UAVs head-on, both evading, horizontal plane only."""
+    suffix = "" if mode == "decentralized" else "-centralized"
+    link = "" if mode == "decentralized" else ", plans sent with 0.2 s latency and 10 % loss"
+    return {
+        "name": "two-uav" + suffix,
+        "description": f"Fig. 7-8: two UAVs head-on, both running the algorithm, {mode}, "
+                       f"horizontal evasion only{link}",
+        "duration_s": 40.0,
+        "host": {"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": 90.0,
+                 "route_length": 200.0},
+        "hosts": [{"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": 270.0,
+                   "start_xy": (100.0, 0.0), "route_length": 200.0}],
+        "coordination": ({"mode": "decentralized"} if mode == "decentralized" else
+                         {"mode": "centralized", "latency_s": 0.2, "loss_probability": 0.1}),
+        "planner": {"horizontal_only": True},
+    }
+
+
+def _converging(count, mode):
+    """``count`` UAVs on a circle, all heading for its centre (a "super-N" conflict)."""
+    import math
+
+    suffix = "" if mode == "decentralized" else "-centralized"
+    radius = 60.0
+    specs = []
+    for i in range(count):
+        bearing = 2.0 * math.pi * i / count  # position angle, counter-clockwise from east
+        x, y = radius * math.cos(bearing), radius * math.sin(bearing)
+        course = (90.0 - math.degrees(bearing + math.pi)) % 360.0  # aviation course to centre
+        specs.append({"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": course,
+                      "start_xy": (round(x, 6), round(y, 6)), "route_length": 2 * radius})
+    return {
+        "name": f"converging-{count}{suffix}",
+        "description": f"{count} UAVs converging on one point from a 60 m circle, {mode}",
+        "duration_s": 50.0,
+        "host": specs[0],
+        "hosts": specs[1:],
+        "coordination": {"mode": mode},
+    }
+
+
 BUILTIN = _catalogue()
+for _mode in ("decentralized", "centralized"):
+    _entry = _two_uav(_mode)
+    BUILTIN[_entry["name"]] = _entry
+    _entry = _converging(4, _mode)
+    BUILTIN[_entry["name"]] = _entry
 BUILTIN["three-bogeys"] = _three_bogeys()
 BUILTIN["three-bogeys-vision"] = _three_bogeys("vision")
 

@@ -1,11 +1,20 @@
 """The closed loop of Fig. 1, compiled: one kernel calling one kernel per block.
 
-Per control period ``dt``::
+Per control period ``dt``, for every host (a UAV running the algorithm)::
 
     truth -> sensing.detect -> tracking.update_tracks -> prediction.predict_bogeys
           -> course.course_reference -> supervisor.supervise (+ tie-break)
           -> optim.solve_projected_gradient -> control.apply_tracking_law
           -> plant_advance -> plant_output -> (next period)
+
+Several hosts may fly together. Each host's *intruders* are the other hosts
+followed by the passive bogeys. Decentralized, each host senses and tracks its
+intruders and plans alone. Centralized, a ground station plans for every host
+from broadcast states, using the other hosts' latest plans as their predicted
+trajectories, and sends each plan (inputs and predicted states) over a link
+with a fixed latency and a loss probability; the vehicle tracks the latest plan
+it received, indexed by the time elapsed since it was computed (eq. 7 runs on
+board).
 
 Everything the loop produces goes into a preallocated :class:`Recorder`.
 """
@@ -43,15 +52,19 @@ class LoopSettings(NamedTuple):
     plan_from_plan: bool  # start each plan from the previous plan's prediction (see README)
     reset_distance: float  # m, re-plan from the measurement when it is this far from the plan
     collision_radius: float  # m
-    seed: int  # seed of the sensor noise and detection draws
+    seed: int  # seed of the sensor noise, detection and link-loss draws
     stop_at_destination: bool
     avoidance: bool  # False: the supervisor never leaves NORMAL (the unequipped baseline)
+    centralized: bool  # one ground station plans for every host
+    latency_steps: int  # periods a plan takes to reach its vehicle (centralized)
+    loss_probability: float  # probability that a plan message is lost (centralized)
 
 
 class Vehicle(NamedTuple):
-    """The host: planning model, plant, tracking gain, and their indices."""
+    """A host's models: planner's view, true input limits, plant, tracking gain, indices."""
 
-    planning: object  # planning-model parameter record
+    planning: object  # planning-model record the MPC plans with (may restrict inputs)
+    saturation: object  # planning-model record of the vehicle's true input limits (eq. 6 of eq. 7)
     plant: object  # plant parameter record
     gain: np.ndarray  # (m, n) K of eq. (7)
     position_index: tuple
@@ -68,185 +81,293 @@ class ModeCosts(NamedTuple):
 
 
 class Traffic(NamedTuple):
-    """Bogeys flying straight lines: position ``start + velocity * t`` [m]."""
+    """Passive bogeys flying straight lines: position ``start + velocity * t`` [m]."""
 
     start: np.ndarray  # (B, 3) m
     velocity: np.ndarray  # (B, 3) m/s
 
 
 class Recorder(NamedTuple):
-    """Preallocated time series of one run (S = n_steps)."""
+    """Preallocated time series of one run: H hosts, I = H - 1 + B intruders each."""
 
     time: np.ndarray  # (S+1,) s
-    plant_state: np.ndarray  # (S+1, n_plant)
-    measured: np.ndarray  # (S+1, n) plant output in planning coordinates
-    command: np.ndarray  # (S, m) input sent to the plant (eq. 7)
-    planned_input: np.ndarray  # (S, m) u*
-    mode: np.ndarray  # (S,) int8
-    critical: np.ndarray  # (S,) bool
-    tie_break: np.ndarray  # (S,) bool
-    predicted_separation: np.ndarray  # (S,) m
+    plant_state: np.ndarray  # (H, S+1, n_plant)
+    measured: np.ndarray  # (H, S+1, n) plant output in planning coordinates
+    command: np.ndarray  # (H, S, m) input sent to the plant (eq. 7)
+    planned_input: np.ndarray  # (H, S, m) u* tracked at that period
+    mode: np.ndarray  # (H, S) int8
+    critical: np.ndarray  # (H, S) bool
+    tie_break: np.ndarray  # (H, S) bool
+    predicted_separation: np.ndarray  # (H, S) m
     bogey_position: np.ndarray  # (S+1, B, 3) m, truth
-    separation: np.ndarray  # (S+1, B) m, truth
-    detected: np.ndarray  # (S, B) bool
-    tracked: np.ndarray  # (S, B) bool
-    course_deviation: np.ndarray  # (S+1,) m
-    iterations: np.ndarray  # (S,) int32
-    solver_status: np.ndarray  # (S,) int8
-    plan_cost: np.ndarray  # (S,)
-    solve_time: np.ndarray  # (S,) s
-    step_time: np.ndarray  # (S,) s, wall time of the whole period (all blocks)
-    plans: np.ndarray  # (S or 0, N+1, 3) planned positions, when recorded
-    plan_inputs: np.ndarray  # (S or 0, N, m) planned inputs u*, when recorded
-    plan_start: np.ndarray  # (S or 0, n) initial state x0 of each plan, when recorded
-    predicted: np.ndarray  # (S or 0, B, N+1, 3) bogey predictions used, when recorded
+    separation: np.ndarray  # (H, S+1, I) m, truth, to each intruder
+    detected: np.ndarray  # (H, S, I) bool
+    tracked: np.ndarray  # (H, S, I) bool
+    course_deviation: np.ndarray  # (H, S+1) m
+    iterations: np.ndarray  # (H, S) int32
+    solver_status: np.ndarray  # (H, S) int8
+    plan_cost: np.ndarray  # (H, S)
+    solve_time: np.ndarray  # (H, S) s
+    plan_received: np.ndarray  # (H, S) bool, a new plan reached the vehicle (centralized)
+    step_time: np.ndarray  # (S,) s, wall time of the whole period (all blocks, all hosts)
+    plans: np.ndarray  # (H, S or 0, N+1, 3) planned positions, when recorded
+    plan_inputs: np.ndarray  # (H, S or 0, N, m) planned inputs u*, when recorded
+    plan_start: np.ndarray  # (H, S or 0, n) initial state x0 of each plan, when recorded
+    predicted: np.ndarray  # (H, S or 0, I, N+1, 3) intruder predictions used, when recorded
 
 
 @kernel
-def _truth(traffic, t, out):
+def _bogey_truth(traffic, t, out):
     for l in range(traffic.start.shape[0]):
         for a in range(3):
             out[l, a] = traffic.start[l, a] + traffic.velocity[l, a] * t
 
 
 @kernel
-def _record_state(vehicle, rec, traffic_position, route, x_plant, y, k):
-    rec.plant_state[k, :] = x_plant
-    rec.measured[k, :] = y
-    pi = vehicle.position_index
-    for l in range(traffic_position.shape[0]):
-        rec.bogey_position[k, l, :] = traffic_position[l]
-        dx = y[pi[0]] - traffic_position[l, 0]
-        dy = y[pi[1]] - traffic_position[l, 1]
-        dz = y[pi[2]] - traffic_position[l, 2]
-        rec.separation[k, l] = np.sqrt(dx * dx + dy * dy + dz * dz)
-    position = np.empty(3)
-    for a in range(3):
-        position[a] = y[pi[a]]
-    rec.course_deviation[k] = distance_to_course(route, position)
+def _intruder_of(h, j, n_hosts):
+    """Index into the all-aircraft arrays (hosts, then bogeys) of host ``h``'s intruder ``j``."""
+    if j < n_hosts - 1:
+        return j if j < h else j + 1
+    return j + 1
 
 
 @kernel
-def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, course, wind, traffic,
-        x_plant0, U, work, table, rec):
+def _plan_from(plan, plan_step, k, out):
+    """The stored plan (N+1, n) made at ``plan_step``, re-indexed to start at period ``k``."""
+    last = plan.shape[0] - 1
+    for i in range(out.shape[0]):
+        out[i, :] = plan[min(k - plan_step + i, last)]
+
+
+@kernel
+def _record_positions(rec, positions, n_hosts, courses_deviation, k):
+    """Truth of period ``k``: bogeys, separations of every host to its intruders."""
+    B = rec.bogey_position.shape[1]
+    for l in range(B):
+        rec.bogey_position[k, l, :] = positions[n_hosts + l]
+    n_intruders = n_hosts - 1 + B
+    for h in range(n_hosts):
+        for j in range(n_intruders):
+            o = _intruder_of(h, j, n_hosts)
+            d = 0.0
+            for a in range(3):
+                d += (positions[h, a] - positions[o, a]) ** 2
+            rec.separation[h, k, j] = np.sqrt(d)
+        rec.course_deviation[h, k] = courses_deviation[h]
+
+
+@kernel
+def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, wind, traffic,
+        x_plant0, U, works, tables, rec):
     """Fly the closed loop; fill ``rec``. Returns ``(steps_flown, end_reason)``.
 
-    ``U`` (N, m) is the initial warm start and ends as the last plan's inputs;
-    ``work`` is the solver workspace, ``table`` the tracker's track table.
+    ``courses``, ``works`` (solver workspaces) and ``tables`` (track tables) are
+    tuples with one entry per host; ``x_plant0`` is (H, n_plant) and ``U``
+    (H, N, m) the initial warm starts, which end as the last plans' inputs.
     """
     seed_kernel_rng(settings.seed)
-    reset_tracks(table)
-    N = U.shape[0]
-    n = work.X.shape[1]
-    m = U.shape[1]
+    H = U.shape[0]
+    N = U.shape[1]
+    m = U.shape[2]
+    n = works[0].X.shape[1]
     B = traffic.start.shape[0]
+    I = H - 1 + B
     dt = settings.dt
     pi = vehicle.position_index
-    truth = np.zeros((B, 3))
-    detected = np.zeros(B, dtype=np.bool_)
-    measurements = np.zeros((B, 3))
-    predicted = np.zeros((B, N + 1, 3))
-    valid = np.zeros(B, dtype=np.bool_)
+    vi = vehicle.velocity_index
+    for h in range(H):
+        reset_tracks(tables[h])
+    positions = np.zeros((H + B, 3))  # truth of every aircraft, hosts first
+    velocities = np.zeros((H + B, 3))
+    intruders = np.zeros((I, 3))
+    detected = np.zeros(I, dtype=np.bool_)
+    measurements = np.zeros((I, 3))
+    predicted = np.zeros((I, N + 1, 3))
+    valid = np.zeros(I, dtype=np.bool_)
     x_ref = np.zeros((N + 1, n))
     u_ref = np.zeros((N, m))
-    plan = np.zeros((N + 1, n))  # previous plan, shifted to start at the current period
+    shifted = np.zeros((N + 1, n))  # a stored plan re-indexed to start now
     x0 = np.zeros(n)
-    y = np.zeros(n)
     u_cmd = np.zeros(m)
-    x_plant = x_plant0.copy()
-    x_plant_next = np.zeros_like(x_plant0)
-    mode_state = np.zeros(3)
     host_position = np.zeros(3)
-    plant_output(vehicle.plant, x_plant, y)
-    _truth(traffic, 0.0, truth)
-    _record_state(vehicle, rec, truth, course.route, x_plant, y, 0)
-    rec.time[0] = 0.0
-    x0[:] = y
-    rollout_cost(vehicle.planning, costs.normal, x0, U, x_ref, u_ref, predicted, valid, plan)
+    deviation = np.zeros(H)
+    y = np.zeros((H, n))
+    y_next = np.zeros((H, n))
+    x_plant = x_plant0.copy()
+    x_plant_next = np.zeros(x_plant0.shape[1])
+    mode_state = np.zeros((H, 3))
+    tie_latched = np.zeros((H, I), dtype=np.bool_)
+    standoff = np.zeros((H, 1), dtype=np.bool_)
+    last_plan = np.zeros((H, N + 1, n))  # latest plan of each host, made at last_plan_step
+    last_plan_step = np.zeros(H, dtype=np.int64)
+    # centralized link: one slot per period in flight, and what each vehicle holds
+    slots = settings.latency_steps + 1
+    link_plan = np.zeros((H, slots, N + 1, n))
+    link_inputs = np.zeros((H, slots, N, m))
+    link_step = np.full((H, slots), -1, dtype=np.int64)
+    held_plan = np.zeros((H, N + 1, n))
+    held_inputs = np.zeros((H, N, m))
+    held_step = np.zeros(H, dtype=np.int64)
+    for h in range(H):
+        plant_output(vehicle.plant, x_plant[h], y[h])
+        x0[:] = y[h]
+        rollout_cost(vehicle.planning, costs.normal, x0, U[h], x_ref, u_ref, predicted, valid,
+                     last_plan[h])
+        held_plan[h] = last_plan[h]
+        held_inputs[h] = U[h]
+        for a in range(3):
+            positions[h, a] = y[h, pi[a]]
+            velocities[h, a] = y[h, vi[a]]
+        deviation[h] = distance_to_course(courses[h].route, positions[h])
+        rec.plant_state[h, 0, :] = x_plant[h]
+        rec.measured[h, 0, :] = y[h]
+    _bogey_truth(traffic, 0.0, positions[H:])
+    for l in range(B):
+        velocities[H + l] = traffic.velocity[l]
+    _record_positions(rec, positions, H, deviation, 0)
     end_reason = END_TIME_LIMIT
     steps = 0
-    final_point = course.route[course.route.shape[0] - 1]
     for k in range(settings.n_steps):
         started = monotonic_ns()
         t = k * dt
-        for a in range(3):
-            host_position[a] = y[pi[a]]
-        detect(sensor, host_position, truth, detected, measurements)
-        update_tracks(tracker, table, t, dt, detected, measurements)
-        predict_bogeys(settings.prediction_mode, table, t, dt, N, predicted, valid)
-        course_reference(course, host_position, dt, vehicle.position_index,
-                         vehicle.heading_index, x_ref, u_ref)
-        # where the plan starts: the previous plan's prediction, unless the plant left it
-        x0[:] = y
-        if settings.plan_from_plan and k > 0:
-            gap = 0.0
+        for h in range(H):
+            work = works[h]
+            Uh = U[h]
             for a in range(3):
-                gap = max(gap, abs(plan[0, pi[a]] - y[pi[a]]))
-            if gap < settings.reset_distance:
-                x0[:] = plan[0]
-        separation, _, _ = predicted_separation(plan, vehicle.position_index, predicted, valid)
-        entered = False
-        if settings.avoidance:
-            entered = supervise(supervisor, mode_state, separation, dt)
-        tie = False
-        if mode_state[0] == MODE_EVASION:
-            tie = break_head_on_tie(supervisor, vehicle.planning, plan, U, x_ref,
-                                    vehicle.position_index, vehicle.velocity_index,
-                                    predicted, valid, entered)
-        if mode_state[0] == MODE_EVASION:
-            cost = costs.critical if mode_state[1] == 1.0 else costs.evasion
-        else:
-            cost = costs.normal
-        value, iterations, status, _, solve_time = solve_projected_gradient(
-            vehicle.planning, cost, solver, x0, x_ref, u_ref, predicted, valid, U, work)
-        apply_tracking_law(vehicle.planning, U[0], work.X[0], y, vehicle.gain,
-                           vehicle.heading_index, u_cmd)
-        plant_advance(vehicle.plant, x_plant, u_cmd, wind, x_plant_next)
-        x_plant[:] = x_plant_next
-        plant_output(vehicle.plant, x_plant, y)
-        # record the period
-        rec.command[k, :] = u_cmd
-        rec.planned_input[k, :] = U[0]
-        rec.mode[k] = np.int8(mode_state[0])
-        rec.critical[k] = mode_state[1] == 1.0
-        rec.tie_break[k] = tie
-        rec.predicted_separation[k] = separation
-        rec.detected[k, :] = detected
-        rec.tracked[k, :] = valid
-        rec.iterations[k] = iterations
-        rec.solver_status[k] = status
-        rec.plan_cost[k] = value
-        rec.solve_time[k] = solve_time
-        if rec.plans.shape[0] > k:
-            for i in range(N + 1):
+                host_position[a] = y[h, pi[a]]
+            for j in range(I):
+                intruders[j] = positions[_intruder_of(h, j, H)]
+            if settings.centralized:
+                # the station knows every host's plan and sees the bogeys (broadcast/surveillance)
+                for j in range(I):
+                    o = _intruder_of(h, j, H)
+                    detected[j] = True
+                    valid[j] = True
+                    if o < H:
+                        _plan_from(last_plan[o], last_plan_step[o], k, shifted)
+                        for i in range(N + 1):
+                            for a in range(3):
+                                predicted[j, i, a] = shifted[i, pi[a]]
+                    else:
+                        for i in range(N + 1):
+                            for a in range(3):
+                                predicted[j, i, a] = positions[o, a] + velocities[o, a] * i * dt
+            else:
+                detect(sensor, host_position, intruders, detected, measurements)
+                update_tracks(tracker, tables[h], t, dt, detected, measurements)
+                predict_bogeys(settings.prediction_mode, tables[h], t, dt, N, predicted, valid)
+            course_reference(courses[h], host_position, dt, pi, vehicle.heading_index,
+                             x_ref, u_ref)
+            # the host's own previous plan, re-indexed to now: start point and supervision
+            _plan_from(last_plan[h], last_plan_step[h], k, shifted)
+            x0[:] = y[h]
+            if settings.plan_from_plan and k > 0:
+                gap = 0.0
                 for a in range(3):
-                    rec.plans[k, i, a] = work.X[i, pi[a]]
-            rec.plan_inputs[k] = U
-            rec.plan_start[k] = x0
-            rec.predicted[k] = predicted
-        # warm start and host prediction for the next period
-        shift_inputs(U)
-        for i in range(N):
-            plan[i, :] = work.X[i + 1]
-        plan[N, :] = work.X[N]
+                    gap = max(gap, abs(shifted[0, pi[a]] - y[h, pi[a]]))
+                if gap < settings.reset_distance:
+                    x0[:] = shifted[0]
+            separation, _, _ = predicted_separation(shifted, pi, predicted, valid)
+            entered = False
+            if settings.avoidance:
+                entered = supervise(supervisor, mode_state[h], separation, dt)
+            tie = False
+            if mode_state[h, 0] == MODE_EVASION:
+                tie = break_head_on_tie(supervisor, vehicle.planning, shifted, Uh, x_ref, pi, vi,
+                                        predicted, valid, entered, tie_latched[h],
+                                        standoff[h])
+            else:
+                tie_latched[h, :] = False
+                standoff[h, 0] = False
+            if mode_state[h, 0] == MODE_EVASION:
+                cost = costs.critical if mode_state[h, 1] == 1.0 else costs.evasion
+            else:
+                cost = costs.normal
+            value, iterations, status, _, solve_time = solve_projected_gradient(
+                vehicle.planning, cost, solver, x0, x_ref, u_ref, predicted, valid, Uh, work)
+            last_plan[h] = work.X
+            last_plan_step[h] = k
+            # what the vehicle tracks: this plan, or (centralized) the latest one received
+            received = True
+            if settings.centralized:
+                slot = k % slots
+                link_plan[h, slot] = work.X
+                link_inputs[h, slot] = Uh
+                lost = np.random.random() < settings.loss_probability  # noqa: NPY002
+                link_step[h, slot] = -1 if lost else k
+                arriving = (k - settings.latency_steps) % slots
+                received = (k >= settings.latency_steps
+                            and link_step[h, arriving] == k - settings.latency_steps)
+                if received:
+                    held_plan[h] = link_plan[h, arriving]
+                    held_inputs[h] = link_inputs[h, arriving]
+                    held_step[h] = link_step[h, arriving]
+                offset = k - held_step[h]
+                u_plan = held_inputs[h, min(offset, N - 1)]
+                y_plan = held_plan[h, min(offset, N)]
+            else:
+                u_plan = Uh[0]
+                y_plan = work.X[0]
+            apply_tracking_law(vehicle.saturation, u_plan, y_plan, y[h], vehicle.gain,
+                               vehicle.heading_index, u_cmd)
+            plant_advance(vehicle.plant, x_plant[h], u_cmd, wind, x_plant_next)
+            x_plant[h] = x_plant_next
+            plant_output(vehicle.plant, x_plant[h], y_next[h])
+            rec.command[h, k, :] = u_cmd
+            rec.planned_input[h, k, :] = u_plan
+            rec.mode[h, k] = np.int8(mode_state[h, 0])
+            rec.critical[h, k] = mode_state[h, 1] == 1.0
+            rec.tie_break[h, k] = tie
+            rec.predicted_separation[h, k] = separation
+            rec.detected[h, k, :] = detected
+            rec.tracked[h, k, :] = valid
+            rec.iterations[h, k] = iterations
+            rec.solver_status[h, k] = status
+            rec.plan_cost[h, k] = value
+            rec.solve_time[h, k] = solve_time
+            rec.plan_received[h, k] = received
+            if rec.plans.shape[1] > k:
+                for i in range(N + 1):
+                    for a in range(3):
+                        rec.plans[h, k, i, a] = work.X[i, pi[a]]
+                rec.plan_inputs[h, k] = Uh
+                rec.plan_start[h, k] = x0
+                rec.predicted[h, k] = predicted
+            shift_inputs(Uh)
+        # every aircraft moves on together
         t_next = (k + 1) * dt
-        _truth(traffic, t_next, truth)
-        _record_state(vehicle, rec, truth, course.route, x_plant, y, k + 1)
+        for h in range(H):
+            y[h] = y_next[h]
+            for a in range(3):
+                positions[h, a] = y[h, pi[a]]
+                velocities[h, a] = y[h, vi[a]]
+            deviation[h] = distance_to_course(courses[h].route, positions[h])
+            rec.plant_state[h, k + 1, :] = x_plant[h]
+            rec.measured[h, k + 1, :] = y[h]
+        _bogey_truth(traffic, t_next, positions[H:])
+        _record_positions(rec, positions, H, deviation, k + 1)
         rec.time[k + 1] = t_next
         rec.step_time[k] = (monotonic_ns() - started) * 1e-9
         steps = k + 1
         collided = False
-        for l in range(B):
-            if rec.separation[k + 1, l] < settings.collision_radius:
-                collided = True
+        for h in range(H):
+            for j in range(I):
+                if rec.separation[h, k + 1, j] < settings.collision_radius:
+                    collided = True
         if collided:
             end_reason = END_COLLISION
             break
         if settings.stop_at_destination:
-            d = 0.0
-            for a in range(3):
-                d += (y[pi[a]] - final_point[a]) ** 2
-            if np.sqrt(d) < 1.0 and mode_state[0] != MODE_EVASION:
+            arrived = True
+            for h in range(H):
+                route = courses[h].route
+                final = route[route.shape[0] - 1]
+                d = 0.0
+                for a in range(3):
+                    d += (positions[h, a] - final[a]) ** 2
+                if np.sqrt(d) >= 1.0 or mode_state[h, 0] == MODE_EVASION:
+                    arrived = False
+            if arrived:
                 end_reason = END_DESTINATION
                 break
     return steps, end_reason

@@ -44,6 +44,7 @@ class HostSpec(_Strict):
     altitude: Finite = 10.0  # m AGL
     course_deg: Finite = 90.0  # aviation course of the straight leg (90: east)
     route_length: Positive = 400.0  # m of the straight leg
+    start_xy: tuple[Finite, Finite] = (0.0, 0.0)  # m ENU, start of the straight leg
     waypoints: list[tuple[Finite, Finite, Finite]] | None = None  # ENU [m]; overrides the leg
 
     @model_validator(mode="after")
@@ -74,6 +75,14 @@ class SensorSpec(_Strict):
     detection_probability: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 1.0
 
 
+class CoordinationSpec(_Strict):
+    """How several hosts (``hosts``) plan: each alone, or at one ground station."""
+
+    mode: Literal["decentralized", "centralized"] = "decentralized"
+    latency_s: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)] = 0.0  # plan uplink
+    loss_probability: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
+
+
 class PlannerSpec(_Strict):
     horizon: Annotated[int, Field(ge=2, le=1000)] = 100
     dt: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)] = 0.04  # s
@@ -85,6 +94,7 @@ class PlannerSpec(_Strict):
     tolerance: Positive = 1e-3
     cost_tolerance: NonNegative = 1e-6
     time_budget_ms: NonNegative = 10.0
+    horizontal_only: bool = False  # evade in the horizontal plane only (the flight test)
 
 
 class SupervisorSpec(_Strict):
@@ -95,7 +105,9 @@ class SupervisorSpec(_Strict):
     critical_gain_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 3.0
     tie_tolerance: NonNegative = 1.0
     tie_accel: NonNegative = 2.0
-    tie_offset: NonNegative = 2.0
+    tie_offset: NonNegative = 4.0
+    standoff_progress: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 0.3
+    standoff_offset: NonNegative = 10.0
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -139,6 +151,8 @@ class Scenario(_Strict):
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     avoidance: bool = True  # False: fly the course without evading (unequipped baseline)
     host: HostSpec = HostSpec()
+    hosts: list[HostSpec] = []  # further UAVs running the same algorithm (cooperating)
+    coordination: CoordinationSpec = CoordinationSpec()
     bogeys: list[BogeySpec] = []
     sensor: SensorSpec = SensorSpec()
     planner: PlannerSpec = PlannerSpec()

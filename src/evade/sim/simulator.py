@@ -107,6 +107,8 @@ class SimulationResult:
     plan_inputs: np.ndarray | None = None  # (S, N, m) u* of each plan, when recorded
     plan_start: np.ndarray | None = None  # (S, n) x0 of each plan, when recorded
     predicted: np.ndarray | None = None  # (S, B, N+1, 3) bogey predictions, when recorded
+    plan_received: np.ndarray | None = None  # (S,) a plan reached the vehicle (centralized)
+    hosts: list = field(default_factory=list, repr=False)  # every host's result (fleets)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -150,30 +152,43 @@ class SimulationResult:
         return self.to_table().to_pandas()
 
 
-def _course(scenario: Scenario):
-    host = scenario.host
+def _course(host):
+    """Route (W, 3) [m] and initial course heading [rad] of one host."""
     if host.waypoints is not None:
         route = np.asarray(host.waypoints, dtype=float)
         first_leg = route[1] - route[0]
         heading = math.atan2(first_leg[1], first_leg[0])
         return route, heading
     heading = float(heading_from_compass_deg(host.course_deg))
-    return straight_route([0.0, 0.0, host.altitude], heading, host.route_length), heading
+    start = [host.start_xy[0], host.start_xy[1], host.altitude]
+    return straight_route(start, heading, host.route_length), heading
 
 
 def build_loop(scenario: Scenario, record_plans: bool = False):
-    """Everything :func:`evade.sim.loop.fly` needs, from a validated scenario."""
+    """Everything :func:`evade.sim.loop.fly` needs, from a validated scenario.
+
+    Returns ``(kwargs, model)``. Host 0 is ``scenario.host``; ``scenario.hosts``
+    follow. The bogeys' geometry is relative to host 0.
+    """
     planner = scenario.planner
     model = RotorcraftPlanningModel(dt=planner.dt)
     if scenario.plant.kind == "matched":
         plant = MatchedPlant(planning=model)
     else:
         plant = R50Plant(planning=model, substeps=scenario.plant.substeps)
-    route, heading = _course(scenario)
-    cruise = scenario.host.cruise_speed
-    start_velocity = cruise * (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
-    y0, u0 = model.trim(route[0], start_velocity, heading)
-    gain = tracking_gain(plant, velocity=start_velocity, position=route[0])
+    host_specs = [scenario.host, *scenario.hosts]
+    routes, headings = zip(*(_course(h) for h in host_specs), strict=True)
+    courses, x_plant0, warm = [], [], []
+    for spec, route in zip(host_specs, routes, strict=True):
+        direction = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
+        y0, u0 = model.trim(route[0], spec.cruise_speed * direction)
+        courses.append(make_course(model, route, spec.cruise_speed))
+        x_plant0.append(plant.lift(y0))
+        warm.append(np.tile(u0, (planner.horizon, 1)))
+    first = host_specs[0]
+    start_velocity = first.cruise_speed * (routes[0][1] - routes[0][0]) / np.linalg.norm(
+        routes[0][1] - routes[0][0])
+    gain = tracking_gain(plant, velocity=start_velocity, position=routes[0][0])
     radius = planner.proximity_radius if planner.proximity == "within" else 0.0
     normal = NORMAL_WEIGHTS.replace(proximity_radius=radius,
                                     **scenario.normal_weights.overrides())
@@ -184,7 +199,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
         release_margin=sup.release_margin, release_hold=sup.release_hold,
         critical_gain_factor=sup.critical_gain_factor, tie_tolerance=sup.tie_tolerance,
-        tie_accel=sup.tie_accel, tie_offset=sup.tie_offset)
+        tie_accel=sup.tie_accel, tie_offset=sup.tie_offset,
+        standoff_progress=sup.standoff_progress, standoff_offset=sup.standoff_offset)
     critical = evasion.replace(proximity_gain=evasion.proximity_gain * sup.critical_gain_factor)
     costs = ModeCosts(normal=build_cost(model, normal), evasion=build_cost(model, evasion),
                       critical=build_cost(model, critical))
@@ -196,16 +212,23 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     tracker = default_tracker_params()
     if scenario.sensor.noise_std > 0:
         tracker = tracker._replace(measurement_std=scenario.sensor.noise_std)
-    starts, velocities = bogey_initial_states(scenario, route[0], heading)
+    starts, velocities = bogey_initial_states(scenario, routes[0][0], headings[0])
     n_steps = int(round(scenario.duration_s / planner.dt))
     N = planner.horizon
+    coordination = scenario.coordination
     settings = LoopSettings(
         dt=float(planner.dt), n_steps=n_steps,
         prediction_mode=PREDICT_KALMAN if planner.prediction == "kalman" else PREDICT_EQ9,
         plan_from_plan=planner.plan_from == "plan", reset_distance=2.0,
         collision_radius=float(scenario.collision_radius), seed=int(scenario.seed),
-        stop_at_destination=True, avoidance=bool(scenario.avoidance))
-    vehicle = Vehicle(planning=model.params, plant=plant.params,
+        stop_at_destination=True, avoidance=bool(scenario.avoidance),
+        centralized=coordination.mode == "centralized",
+        latency_steps=int(round(coordination.latency_s / planner.dt)),
+        loss_probability=float(coordination.loss_probability))
+    planning = model.params
+    if planner.horizontal_only:
+        planning = planning._replace(max_climb=0.0, max_descent=0.0)
+    vehicle = Vehicle(planning=planning, saturation=model.params, plant=plant.params,
                       gain=np.ascontiguousarray(gain),
                       position_index=tuple(model.position_index),
                       velocity_index=tuple(model.velocity_index),
@@ -214,61 +237,84 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
                               tolerance=planner.tolerance,
                               cost_tolerance=planner.cost_tolerance,
                               time_budget=planner.time_budget_ms * 1e-3)
-    B = len(scenario.bogeys)
+    H, B = len(host_specs), len(scenario.bogeys)
+    I = H - 1 + B
     n, m, n_plant = model.n_states, model.n_inputs, plant.n_states
+    S = n_steps
+    P = S if record_plans else 0
     rec = Recorder(
-        time=np.zeros(n_steps + 1), plant_state=np.zeros((n_steps + 1, n_plant)),
-        measured=np.zeros((n_steps + 1, n)), command=np.zeros((n_steps, m)),
-        planned_input=np.zeros((n_steps, m)), mode=np.zeros(n_steps, dtype=np.int8),
-        critical=np.zeros(n_steps, dtype=np.bool_), tie_break=np.zeros(n_steps, dtype=np.bool_),
-        predicted_separation=np.zeros(n_steps), bogey_position=np.zeros((n_steps + 1, B, 3)),
-        separation=np.zeros((n_steps + 1, B)), detected=np.zeros((n_steps, B), dtype=np.bool_),
-        tracked=np.zeros((n_steps, B), dtype=np.bool_), course_deviation=np.zeros(n_steps + 1),
-        iterations=np.zeros(n_steps, dtype=np.int32),
-        solver_status=np.zeros(n_steps, dtype=np.int8), plan_cost=np.zeros(n_steps),
-        solve_time=np.zeros(n_steps), step_time=np.zeros(n_steps),
-        plans=np.zeros((n_steps if record_plans else 0, N + 1, 3)),
-        plan_inputs=np.zeros((n_steps if record_plans else 0, N, m)),
-        plan_start=np.zeros((n_steps if record_plans else 0, n)),
-        predicted=np.zeros((n_steps if record_plans else 0, B, N + 1, 3)),
+        time=np.zeros(S + 1), plant_state=np.zeros((H, S + 1, n_plant)),
+        measured=np.zeros((H, S + 1, n)), command=np.zeros((H, S, m)),
+        planned_input=np.zeros((H, S, m)), mode=np.zeros((H, S), dtype=np.int8),
+        critical=np.zeros((H, S), dtype=np.bool_), tie_break=np.zeros((H, S), dtype=np.bool_),
+        predicted_separation=np.zeros((H, S)), bogey_position=np.zeros((S + 1, B, 3)),
+        separation=np.zeros((H, S + 1, I)), detected=np.zeros((H, S, I), dtype=np.bool_),
+        tracked=np.zeros((H, S, I), dtype=np.bool_), course_deviation=np.zeros((H, S + 1)),
+        iterations=np.zeros((H, S), dtype=np.int32),
+        solver_status=np.zeros((H, S), dtype=np.int8), plan_cost=np.zeros((H, S)),
+        solve_time=np.zeros((H, S)), plan_received=np.zeros((H, S), dtype=np.bool_),
+        step_time=np.zeros(S),
+        plans=np.zeros((H, P, N + 1, 3)), plan_inputs=np.zeros((H, P, N, m)),
+        plan_start=np.zeros((H, P, n)), predicted=np.zeros((H, P, I, N + 1, 3)),
     )
+    scale = input_scale(model)
     return dict(
         settings=settings, vehicle=vehicle, costs=costs, solver=solver, supervisor=supervisor,
-        sensor=sensor, tracker=tracker, course=make_course(model, route, cruise),
+        sensor=sensor, tracker=tracker, courses=tuple(courses),
         wind=np.asarray(scenario.plant.wind, dtype=float),
-        traffic=Traffic(start=starts, velocity=velocities), x_plant0=plant.lift(y0),
-        U=np.tile(u0, (N, 1)), work=make_workspace(n, m, N, input_scale(model)),
-        table=new_track_table(B), rec=rec,
+        traffic=Traffic(start=starts, velocity=velocities),
+        x_plant0=np.ascontiguousarray(x_plant0), U=np.ascontiguousarray(warm),
+        works=tuple(make_workspace(n, m, N, scale) for _ in range(H)),
+        tables=tuple(new_track_table(I) for _ in range(H)), rec=rec,
     ), model
 
 
 def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult:
-    """Fly ``scenario`` in closed loop (Fig. 1) and return its time series and metrics."""
+    """Fly ``scenario`` in closed loop (Fig. 1) and return host 0's result.
+
+    With several hosts, ``result.hosts`` holds one result per host (host 0
+    first); each host's ``bogey_position`` and ``separation`` are those of its
+    intruders (the other hosts, then the bogeys).
+    """
     args, model = build_loop(scenario, record_plans)
     steps, end = fly(**args)
     rec = args["rec"]
     S = int(steps)
+    H = rec.measured.shape[0]
     pi = list(model.position_index)
     vi = list(model.velocity_index)
-    host = rec.measured[:S + 1][:, pi]
-    metrics = compute_metrics(
-        rec.time[:S + 1], host, rec.bogey_position[:S + 1], rec.course_deviation[:S + 1],
-        rec.command[:S], rec.mode[:S], rec.tie_break[:S], rec.solve_time[:S],
-        rec.iterations[:S], rec.step_time[:S], scenario.collision_radius,
-        END_REASONS[int(end)], scenario.planner.dt)
-    return SimulationResult(
-        scenario=scenario, metrics=metrics, time=rec.time[:S + 1], host_position=host,
-        host_velocity=rec.measured[:S + 1][:, vi], plant_state=rec.plant_state[:S + 1],
-        command=rec.command[:S], planned_input=rec.planned_input[:S], mode=rec.mode[:S],
-        critical=rec.critical[:S], tie_break=rec.tie_break[:S],
-        predicted_separation=rec.predicted_separation[:S],
-        bogey_position=rec.bogey_position[:S + 1], separation=rec.separation[:S + 1],
-        detected=rec.detected[:S], tracked=rec.tracked[:S],
-        course_deviation=rec.course_deviation[:S + 1], iterations=rec.iterations[:S],
-        solver_status=rec.solver_status[:S], plan_cost=rec.plan_cost[:S],
-        solve_time=rec.solve_time[:S], step_time=rec.step_time[:S], route=args["course"].route,
-        plans=rec.plans[:S] if record_plans else None,
-        plan_inputs=rec.plan_inputs[:S] if record_plans else None,
-        plan_start=rec.plan_start[:S] if record_plans else None,
-        predicted=rec.predicted[:S] if record_plans else None,
-    )
+    hosts_xyz = rec.measured[:, :S + 1][:, :, pi]
+    bogeys_xyz = rec.bogey_position[:S + 1]
+    wall = rec.step_time[:S]
+    results = []
+    for h in range(H):
+        others = [hosts_xyz[o] for o in range(H) if o != h]
+        intruders = np.concatenate(
+            [np.stack(others, axis=1), bogeys_xyz], axis=1) if others else bogeys_xyz
+        metrics = compute_metrics(
+            rec.time[:S + 1], hosts_xyz[h], intruders, rec.course_deviation[h, :S + 1],
+            rec.command[h, :S], rec.mode[h, :S], rec.tie_break[h, :S], rec.solve_time[h, :S],
+            rec.iterations[h, :S], wall, scenario.collision_radius, END_REASONS[int(end)],
+            scenario.planner.dt)
+        planned = record_plans
+        results.append(SimulationResult(
+            scenario=scenario, metrics=metrics, time=rec.time[:S + 1],
+            host_position=hosts_xyz[h], host_velocity=rec.measured[h, :S + 1][:, vi],
+            plant_state=rec.plant_state[h, :S + 1], command=rec.command[h, :S],
+            planned_input=rec.planned_input[h, :S], mode=rec.mode[h, :S],
+            critical=rec.critical[h, :S], tie_break=rec.tie_break[h, :S],
+            predicted_separation=rec.predicted_separation[h, :S],
+            bogey_position=intruders, separation=rec.separation[h, :S + 1],
+            detected=rec.detected[h, :S], tracked=rec.tracked[h, :S],
+            course_deviation=rec.course_deviation[h, :S + 1], iterations=rec.iterations[h, :S],
+            solver_status=rec.solver_status[h, :S], plan_cost=rec.plan_cost[h, :S],
+            solve_time=rec.solve_time[h, :S], step_time=wall, route=args["courses"][h].route,
+            plans=rec.plans[h, :S] if planned else None,
+            plan_inputs=rec.plan_inputs[h, :S] if planned else None,
+            plan_start=rec.plan_start[h, :S] if planned else None,
+            predicted=rec.predicted[h, :S] if planned else None,
+            plan_received=rec.plan_received[h, :S],
+        ))
+    first = results[0]
+    first.hosts = results
+    return first

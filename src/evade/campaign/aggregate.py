@@ -1,0 +1,249 @@
+"""Campaign aggregates: collision rate, risk ratio and LoWC ratio with bootstrap intervals.
+
+Definitions (``../shared/REFERENCE.md``, "How the field measures a DAA system"),
+over the encounters whose ``status`` is ``"ok"`` (error rows are counted, not
+used):
+
+* **risk ratio** = P(NMAC | equipped) / P(NMAC | unequipped), equipped = the
+  ``_on`` run, unequipped = the ``_off`` run of the same encounter;
+* **induced share**: NMACs that happen only with the system on (NMAC on and
+  not off), as a fraction of the equipped NMACs;
+* **LoWC ratio**: the same with loss of well clear;
+* **alert rate**: fraction of encounters with at least one evasion-mode
+  activation (the system's "alert");
+* deviation: the per-encounter maximum deviation from the course (on run),
+  its mean and 95th percentile.
+
+Bootstrap 95 % intervals resample the encounters with replacement
+(``n_bootstrap`` = 2000 resamples, fixed seed 0, so the interval is
+reproducible). Each encounter contributes a pair (NMAC on, NMAC off); a
+resample is drawn as multinomial counts of the four pair categories with the
+observed frequencies, which is exactly resampling the encounters and costs
+O(n_bootstrap) whatever the campaign size. The interval is the percentile
+interval (numpy ``inverted_cdf`` quantiles, no interpolation, so that an
+infinite resample ratio stays well defined).
+
+Zero counts: with no unequipped NMAC the ratio is not estimable: ``risk_ratio``
+is None and ``risk_ratio_note`` says why (the resample ratios are infinite or
+undefined). With no equipped NMAC but some unequipped ones the ratio is 0 and
+the percentile interval collapses to [0, 0]; the note then also gives a
+rule-of-three upper bound (3 / n) / P(NMAC | unequipped). Encounter weights:
+the sampler draws from the distribution itself, so every encounter weighs 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .daa_metrics import THRESHOLDS
+
+N_BOOTSTRAP = 2000
+BOOTSTRAP_SEED = 0
+CONFIDENCE = 0.95
+
+
+def ratio_with_interval(on, off, *, n_bootstrap: int = N_BOOTSTRAP,
+                        seed: int = BOOTSTRAP_SEED, confidence: float = CONFIDENCE) -> dict:
+    """P(on) / P(off) over paired boolean outcomes, with a bootstrap interval.
+
+    Returns ``ratio`` (None when not estimable), ``ci`` ([lo, hi] or None),
+    ``equipped`` / ``unequipped`` counts, ``induced`` (on and not off),
+    ``resolved`` (off and not on), ``induced_share`` (None without equipped
+    events) and ``note``.
+    """
+    on = np.asarray(on, dtype=bool)
+    off = np.asarray(off, dtype=bool)
+    n = int(on.size)
+    counts = np.array([np.sum(on & off), np.sum(on & ~off), np.sum(~on & off),
+                       np.sum(~on & ~off)], dtype=np.int64)  # both, only on, only off, none
+    equipped = int(counts[0] + counts[1])
+    unequipped = int(counts[0] + counts[2])
+    out = {"n": n, "equipped": equipped, "unequipped": unequipped,
+           "induced": int(counts[1]), "resolved": int(counts[2]),
+           "induced_share": (counts[1] / equipped) if equipped else None,
+           "ratio": None, "ci": None, "note": ""}
+    if n == 0:
+        out["note"] = "no encounters"
+        return out
+    if unequipped == 0:
+        out["note"] = ("not estimable: no event without avoidance" if equipped == 0 else
+                       "not estimable: events only with avoidance on (ratio infinite)")
+        return out
+    out["ratio"] = equipped / unequipped
+    rng = np.random.default_rng(seed)
+    draws = rng.multinomial(n, counts / n, size=int(n_bootstrap))
+    numerator = draws[:, 0] + draws[:, 1]
+    denominator = draws[:, 0] + draws[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = numerator / denominator
+    ratios = ratios[~np.isnan(ratios)]  # 0/0 resamples carry no information on the ratio
+    alpha = (1.0 - confidence) / 2.0
+    if ratios.size:
+        lo, hi = np.quantile(ratios, [alpha, 1.0 - alpha], method="inverted_cdf")
+        out["ci"] = [float(lo), float(hi)]
+    if equipped == 0:
+        bound = (3.0 / n) / (unequipped / n)
+        out["note"] = (f"no event with avoidance on: the percentile interval collapses to "
+                       f"[0, 0]; rule-of-three upper bound {bound:.3g}")
+    return out
+
+
+def _flag(frame, column):
+    if column not in frame.columns:
+        return None
+    return frame[column].fillna(False).astype(bool).to_numpy()
+
+
+def _num(frame, column):
+    if column not in frame.columns:
+        return np.array([])
+    values = frame[column].to_numpy(dtype=float, na_value=np.nan)
+    return values[np.isfinite(values)]
+
+
+def _stat(values, fn):
+    return float(fn(values)) if values.size else None
+
+
+def _count(values) -> int | None:
+    return int(np.sum(values)) if values is not None else None
+
+
+def aggregate(table, *, wall_s: float | None = None, n_bootstrap: int = N_BOOTSTRAP,
+              seed: int = BOOTSTRAP_SEED, confidence: float = CONFIDENCE) -> dict:
+    """The campaign's aggregates from its results table (pandas DataFrame).
+
+    ``wall_s``: wall time that flew every row of the table; when given,
+    ``encounter_steps_per_s`` (avoidance-on steps per wall second) and
+    ``total_steps_per_s`` (on + off) are computed from it.
+    """
+    import pandas as pd
+
+    frame = table if isinstance(table, pd.DataFrame) else pd.DataFrame(table)
+    total = len(frame)
+    if "status" in frame.columns:
+        failed = frame[frame["status"] != "ok"]
+        frame = frame[frame["status"] == "ok"]
+    else:
+        failed = frame.iloc[0:0]
+    n = len(frame)
+    out: dict = {"n": n, "n_total": total, "errors": len(failed),
+                 "error_seeds": [int(s) for s in failed["seed"]] if "seed" in failed else []}
+    col_on, col_off = _flag(frame, "collision_on"), _flag(frame, "collision_off")
+    out["collisions"] = _count(col_on)
+    out["collisions_equipped"] = out["collisions"]
+    out["collisions_unequipped"] = _count(col_off)
+    out["collision_rate"] = out["collisions"] / n if n and col_on is not None else None
+    out["collision_rate_unequipped"] = (out["collisions_unequipped"] / n
+                                        if n and col_off is not None else None)
+    kw = {"n_bootstrap": n_bootstrap, "seed": seed, "confidence": confidence}
+    for prefix, label in (("nmac", "nmac"), ("lowc", "lowc")):
+        on, off = _flag(frame, f"{prefix}_on"), _flag(frame, f"{prefix}_off")
+        if on is None or off is None:
+            continue
+        r = ratio_with_interval(on, off, **kw)
+        ratio_key = "risk_ratio" if prefix == "nmac" else "lowc_ratio"
+        out[f"{label}_equipped"] = r["equipped"]
+        out[f"{label}_unequipped"] = r["unequipped"]
+        out[f"p_{label}_equipped"] = r["equipped"] / n if n else None
+        out[f"p_{label}_unequipped"] = r["unequipped"] / n if n else None
+        out[ratio_key] = r["ratio"]
+        out[f"{ratio_key}_ci"] = r["ci"]
+        out[f"{ratio_key}_note"] = r["note"]
+        out[f"{label}_induced"] = r["induced"]
+        out[f"{label}_resolved"] = r["resolved"]
+        out[f"{label}_induced_share"] = r["induced_share"]
+    out["induced_share"] = out.get("nmac_induced_share")
+    out["by_threshold"] = {}
+    for name, threshold in THRESHOLDS.items():
+        on, off = _flag(frame, f"within_{name}_on"), _flag(frame, f"within_{name}_off")
+        if on is None or off is None:
+            continue
+        r = ratio_with_interval(on, off, **kw)
+        out["by_threshold"][name] = {
+            "horizontal_m": threshold.horizontal_m, "vertical_m": threshold.vertical_m,
+            "equipped": r["equipped"], "unequipped": r["unequipped"], "ratio": r["ratio"],
+            "ci": r["ci"], "induced_share": r["induced_share"], "note": r["note"]}
+    alerts = _num(frame, "evasion_activations_on")
+    out["alert_rate"] = float(np.mean(alerts > 0)) if alerts.size else None
+    out["alerts_unequipped"] = (int(np.sum(_num(frame, "evasion_activations_off") > 0))
+                                if "evasion_activations_off" in frame.columns else None)
+    deviation = _num(frame, "max_deviation_m_on")
+    out["deviation_mean_m"] = _stat(deviation, np.mean)
+    out["deviation_p95_m"] = _stat(deviation, lambda v: np.percentile(v, 95))
+    out["deviation_max_m"] = _stat(deviation, np.max)
+    out["rms_deviation_mean_m"] = _stat(_num(frame, "rms_deviation_m_on"), np.mean)
+    rejoined = _flag(frame, "rejoined_on")
+    out["rejoin_rate"] = float(np.mean(rejoined)) if rejoined is not None and n else None
+    out["rejoin_time_median_s"] = _stat(_num(frame, "rejoin_time_s_on"), np.median)
+    out["min_separation_median_on_m"] = _stat(_num(frame, "min_separation_m_on"), np.median)
+    out["min_separation_median_off_m"] = _stat(_num(frame, "min_separation_m_off"), np.median)
+    out["min_separation_min_on_m"] = _stat(_num(frame, "min_separation_m_on"), np.min)
+    out["solve_ms_median"] = _stat(_num(frame, "solve_ms_median_on"), np.median)
+    out["solve_ms_p95"] = _stat(_num(frame, "solve_ms_p95_on"), lambda v: np.percentile(v, 95))
+    out["solve_ms_max"] = _stat(_num(frame, "solve_ms_max_on"), np.max)
+    steps_on = _num(frame, "steps_on")
+    steps_off = _num(frame, "steps_off")
+    out["steps_on"] = int(steps_on.sum()) if steps_on.size else 0
+    out["steps_off"] = int(steps_off.sum()) if steps_off.size else 0
+    if wall_s is not None and wall_s > 0:
+        out["wall_s"] = float(wall_s)
+        out["encounter_steps_per_s"] = out["steps_on"] / wall_s
+        out["total_steps_per_s"] = (out["steps_on"] + out["steps_off"]) / wall_s
+    else:
+        out.setdefault("encounter_steps_per_s", None)
+        out.setdefault("total_steps_per_s", None)
+    return out
+
+
+def aggregate_by(table, column: str, bins=None, *, n_bootstrap: int = N_BOOTSTRAP,
+                 seed: int = BOOTSTRAP_SEED, confidence: float = CONFIDENCE):
+    """One aggregate row per value of ``column`` (or per bin of ``bins`` edges).
+
+    Returns a pandas DataFrame with ``column`` (the value, or the bin's
+    interval), ``bin_low`` / ``bin_high`` / ``bin_mid`` when binned, then
+    ``n``, collisions, NMAC counts, ``risk_ratio`` and ``risk_ratio_lo`` /
+    ``risk_ratio_hi``, the LoWC counterparts, ``alert_rate`` and the
+    deviation statistics.
+    """
+    import pandas as pd
+
+    frame = table if isinstance(table, pd.DataFrame) else pd.DataFrame(table)
+    if column not in frame.columns:
+        from ..errors import ConfigError
+
+        raise ConfigError("column", f"no column {column!r} in the results")
+    if bins is not None:
+        edges = np.asarray(bins, dtype=float)
+        groups = pd.cut(frame[column].astype(float), edges, include_lowest=True)
+        grouped = frame.groupby(groups, observed=True, sort=True)
+    else:
+        grouped = frame.groupby(column, sort=True, dropna=True)
+    rows = []
+    for value, group in grouped:
+        agg = aggregate(group, n_bootstrap=n_bootstrap, seed=seed, confidence=confidence)
+        row = {column: value if bins is None else str(value)}
+        if bins is not None:
+            row.update(bin_low=float(value.left), bin_high=float(value.right),
+                       bin_mid=float(value.mid))
+        ci = agg.get("risk_ratio_ci") or [math.nan, math.nan]
+        lowc_ci = agg.get("lowc_ratio_ci") or [math.nan, math.nan]
+        row.update({
+            "n": agg["n"], "errors": agg["errors"], "collisions": agg["collisions"],
+            "collisions_unequipped": agg["collisions_unequipped"],
+            "nmac_equipped": agg.get("nmac_equipped"),
+            "nmac_unequipped": agg.get("nmac_unequipped"),
+            "risk_ratio": agg.get("risk_ratio"), "risk_ratio_lo": ci[0],
+            "risk_ratio_hi": ci[1], "induced_share": agg.get("induced_share"),
+            "lowc_equipped": agg.get("lowc_equipped"),
+            "lowc_unequipped": agg.get("lowc_unequipped"),
+            "lowc_ratio": agg.get("lowc_ratio"), "lowc_ratio_lo": lowc_ci[0],
+            "lowc_ratio_hi": lowc_ci[1], "alert_rate": agg.get("alert_rate"),
+            "deviation_mean_m": agg.get("deviation_mean_m"),
+            "deviation_p95_m": agg.get("deviation_p95_m"),
+            "min_separation_median_on_m": agg.get("min_separation_median_on_m"),
+        })
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,267 @@
+"""Per-encounter detect-and-avoid metrics: separations, collision, NMAC, loss of well clear.
+
+Separations are evaluated at the recorded samples (every control period, 40 ms
+by default) between the host and every bogey; with several bogeys each
+minimum is over all of them. The metrics of :class:`~evade.sim.metrics.RunMetrics`
+(deviation, rejoin time, evasion-mode activations, solve times) are carried
+over unchanged.
+
+NMAC and loss of well clear are *cylinders*: a bogey is inside when, at the
+same instant, its horizontal distance is below ``H`` **and** its vertical
+distance below ``V`` (``../shared/REFERENCE.md``, "Separation thresholds").
+Named threshold sets (:data:`THRESHOLDS`):
+
+=========  ====================  =================  ==========================================
+name       horizontal            vertical           source / note
+=========  ====================  =================  ==========================================
+``nmac``   500 ft (152.4 m)      100 ft (30.48 m)   TCAS MOPS NMAC
+``snmac``  50 ft (15.24 m)       15 ft (4.572 m)    small-UAS NMAC (MIT LL, Weinert et al.)
+``f3442``  2000 ft (609.6 m)     250 ft (76.2 m)    small-UAS well clear, ASTM F3442
+``do365``  0.66 nmi (1222.3 m)   450 ft (137.16 m)  DO-365 DWC; its modified-tau (35 s)
+                                                    condition is NOT modelled: a pure
+                                                    cylinder, which counts a loss whenever
+                                                    the cylinder is entered (conservative)
+=========  ====================  =================  ==========================================
+
+Custom thresholds are ``"H,V"`` in metres (:func:`parse_threshold`).
+
+Defaults: NMAC = ``snmac`` and well clear = ``f3442``. The paper's UAVs fly at
+3 m/s, 10 m above ground, and see 50 m (laser) or 100 m (vision); the evasion
+starts when a bogey is predicted within sigma_c = 50 m. The manned-aviation
+500 ft x 100 ft NMAC cylinder reaches three times beyond the sensor range, so
+the host cannot even see a bogey before it is inside: nearly every encounter
+would be an NMAC with or without avoidance and the risk ratio would measure
+nothing. The small-UAS sNMAC is the field's metric at this scale. Well clear
+has no small-UAS value closer to this scale than F3442's; it is ~12 times the
+laser range, so expect a LoWC ratio near 1 (no system with a 50 m sensor can
+stay 2000 ft clear); pass a custom ``H,V`` for a volume the sensor can keep.
+
+After a collision (3-D separation below ``scenario.collision_radius``) the
+simulator ends the run, so the minimum separation of a colliding run is that of
+the first sample inside the collision radius (an upper bound of the true
+minimum), and the run's later samples do not exist.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+
+FOOT = 0.3048  # m
+NAUTICAL_MILE = 1852.0  # m
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """A cylinder: inside when horizontal < ``horizontal_m`` and vertical < ``vertical_m``."""
+
+    name: str
+    horizontal_m: float
+    vertical_m: float
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "horizontal_m": self.horizontal_m,
+                "vertical_m": self.vertical_m, "note": self.note}
+
+
+THRESHOLDS: dict[str, Threshold] = {
+    "nmac": Threshold("nmac", 500 * FOOT, 100 * FOOT, "TCAS MOPS NMAC, 500 ft / 100 ft"),
+    "snmac": Threshold("snmac", 50 * FOOT, 15 * FOOT,
+                       "small-UAS NMAC (MIT LL, Weinert et al. 2022), 50 ft / 15 ft"),
+    "f3442": Threshold("f3442", 2000 * FOOT, 250 * FOOT,
+                       "small-UAS well clear, ASTM F3442, 2000 ft / 250 ft"),
+    "do365": Threshold("do365", 0.66 * NAUTICAL_MILE, 450 * FOOT,
+                       "DO-365 DWC 0.66 nmi / 450 ft; the modified-tau 35 s part is not "
+                       "modelled (pure cylinder, conservative)"),
+}
+"""Named threshold sets (module doc)."""
+
+DEFAULT_NMAC = "snmac"
+DEFAULT_WELL_CLEAR = "f3442"
+
+
+def parse_threshold(spec, field: str = "nmac") -> Threshold:
+    """A :class:`Threshold` from a name of :data:`THRESHOLDS`, ``"H,V"`` [m] or ``(H, V)``.
+
+    Raises :class:`ConfigError` naming ``field`` for anything else.
+    """
+    if isinstance(spec, Threshold):
+        return spec
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key in THRESHOLDS:
+            return THRESHOLDS[key]
+        parts = [p.strip() for p in key.split(",")]
+        if len(parts) != 2:
+            known = ", ".join(THRESHOLDS)
+            raise ConfigError(field, f"unknown threshold {spec!r}: use one of {known} or "
+                                     "H,V in metres")
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise ConfigError(field, f"H,V must be two numbers in metres, not {spec!r}") \
+                from None
+    elif isinstance(spec, (tuple, list)) and len(spec) == 2:
+        try:
+            values = [float(v) for v in spec]
+        except (TypeError, ValueError):
+            raise ConfigError(field, f"H,V must be two numbers, not {spec!r}") from None
+    else:
+        raise ConfigError(field, f"not a threshold: {spec!r}")
+    h, v = values
+    if not (math.isfinite(h) and math.isfinite(v) and h > 0 and v > 0):
+        raise ConfigError(field, "H and V must be finite and > 0 (metres)")
+    return Threshold(f"custom {h:g} m / {v:g} m", h, v, "custom cylinder")
+
+
+def separation_metrics(time, host_position, bogey_position, collision_radius: float,
+                       thresholds: dict[str, Threshold] | None = None) -> dict:
+    """Separation metrics of one run from its arrays.
+
+    ``time`` (S+1,) [s], ``host_position`` (S+1, 3) and ``bogey_position``
+    (S+1, B, 3) [m, ENU, z up]. ``thresholds`` maps a column prefix to a
+    cylinder; for each, ``<prefix>`` (bool: inside at any sample),
+    ``<prefix>_time_s`` (first sample inside, NaN if never) and
+    ``<prefix>_duration_s`` (time spent inside, samples x period) are returned.
+
+    Returned keys: ``min_separation_m``, ``time_of_min_separation_s``,
+    ``horizontal_separation_at_min_m``, ``vertical_separation_at_min_m``,
+    ``closest_bogey``, ``min_horizontal_separation_m``,
+    ``time_of_min_horizontal_s``, ``vertical_at_min_horizontal_m``,
+    ``min_vertical_separation_m``, ``time_of_min_vertical_s``,
+    ``horizontal_at_min_vertical_m``, ``collision`` (min 3-D <
+    ``collision_radius``) and the threshold keys. Without bogeys the minima
+    are inf, the times NaN and every flag False.
+    """
+    time = np.asarray(time, dtype=float)
+    host = np.asarray(host_position, dtype=float)
+    bogeys = np.asarray(bogey_position, dtype=float)
+    thresholds = thresholds or {}
+    dt = float(time[1] - time[0]) if len(time) > 1 else 0.0
+    if bogeys.ndim != 3 or bogeys.shape[1] == 0 or len(time) == 0:
+        out = {
+            "min_separation_m": math.inf, "time_of_min_separation_s": math.nan,
+            "horizontal_separation_at_min_m": math.inf,
+            "vertical_separation_at_min_m": math.inf, "closest_bogey": -1,
+            "min_horizontal_separation_m": math.inf, "time_of_min_horizontal_s": math.nan,
+            "vertical_at_min_horizontal_m": math.inf,
+            "min_vertical_separation_m": math.inf, "time_of_min_vertical_s": math.nan,
+            "horizontal_at_min_vertical_m": math.inf, "collision": False,
+        }
+        for prefix in thresholds:
+            out.update({prefix: False, f"{prefix}_time_s": math.nan,
+                        f"{prefix}_duration_s": 0.0})
+        return out
+    offset = bogeys - host[:, None, :]
+    horizontal = np.hypot(offset[..., 0], offset[..., 1])  # (S+1, B)
+    vertical = np.abs(offset[..., 2])
+    distance = np.linalg.norm(offset, axis=2)
+    k, b = np.unravel_index(np.argmin(distance), distance.shape)
+    kh, bh = np.unravel_index(np.argmin(horizontal), horizontal.shape)
+    kv, bv = np.unravel_index(np.argmin(vertical), vertical.shape)
+    out = {
+        "min_separation_m": float(distance[k, b]),
+        "time_of_min_separation_s": float(time[k]),
+        "horizontal_separation_at_min_m": float(horizontal[k, b]),
+        "vertical_separation_at_min_m": float(vertical[k, b]),
+        "closest_bogey": int(b),
+        "min_horizontal_separation_m": float(horizontal[kh, bh]),
+        "time_of_min_horizontal_s": float(time[kh]),
+        "vertical_at_min_horizontal_m": float(vertical[kh, bh]),
+        "min_vertical_separation_m": float(vertical[kv, bv]),
+        "time_of_min_vertical_s": float(time[kv]),
+        "horizontal_at_min_vertical_m": float(horizontal[kv, bv]),
+        "collision": bool(distance[k, b] < collision_radius),
+    }
+    for prefix, threshold in thresholds.items():
+        inside = ((horizontal < threshold.horizontal_m)
+                  & (vertical < threshold.vertical_m)).any(axis=1)  # any bogey, per sample
+        hits = np.flatnonzero(inside)
+        out[prefix] = bool(hits.size)
+        out[f"{prefix}_time_s"] = float(time[hits[0]]) if hits.size else math.nan
+        out[f"{prefix}_duration_s"] = float(hits.size * dt)
+    return out
+
+
+RUN_METRIC_KEYS = (
+    "max_deviation_m", "rms_deviation_m", "rejoined", "rejoin_time_s", "control_effort",
+    "evasion_activations", "evasion_time_s", "tie_breaks", "solve_ms_median", "solve_ms_p95",
+    "solve_ms_max", "iterations_mean", "iterations_max", "realtime_factor", "steps",
+    "end_reason",
+)
+"""Fields of :class:`~evade.sim.metrics.RunMetrics` carried into the encounter metrics
+(``duration_s`` is carried as ``flown_s``)."""
+
+TIMING_METRICS = frozenset({"solve_ms_median", "solve_ms_p95", "solve_ms_max",
+                            "realtime_factor", "wall_s"})
+"""Metrics that measure the machine, not the encounter: they differ between two
+flights of the same encounter. Every other metric is reproduced exactly."""
+
+
+def threshold_columns(nmac: Threshold, well_clear: Threshold) -> dict[str, Threshold]:
+    """The cylinders evaluated per run: ``nmac``, ``lowc`` and ``within_<name>`` for
+    every named set (so a campaign can be re-aggregated at another named threshold)."""
+    columns = {"nmac": nmac, "lowc": well_clear}
+    columns.update({f"within_{name}": t for name, t in THRESHOLDS.items()})
+    return columns
+
+
+def metric_types(nmac: Threshold | None = None, well_clear: Threshold | None = None) -> dict:
+    """Column name -> ``"float" | "int" | "bool" | "str"`` of :func:`encounter_metrics`."""
+    types = {
+        "min_separation_m": "float", "time_of_min_separation_s": "float",
+        "horizontal_separation_at_min_m": "float", "vertical_separation_at_min_m": "float",
+        "closest_bogey": "int", "min_horizontal_separation_m": "float",
+        "time_of_min_horizontal_s": "float", "vertical_at_min_horizontal_m": "float",
+        "min_vertical_separation_m": "float", "time_of_min_vertical_s": "float",
+        "horizontal_at_min_vertical_m": "float", "collision": "bool",
+    }
+    for prefix in threshold_columns(nmac or THRESHOLDS[DEFAULT_NMAC],
+                                    well_clear or THRESHOLDS[DEFAULT_WELL_CLEAR]):
+        types.update({prefix: "bool", f"{prefix}_time_s": "float",
+                      f"{prefix}_duration_s": "float"})
+    types.update({
+        "max_deviation_m": "float", "rms_deviation_m": "float", "rejoined": "bool",
+        "rejoin_time_s": "float", "control_effort": "float", "evasion_activations": "int",
+        "alerted": "bool", "evasion_time_s": "float", "tie_breaks": "int",
+        "solve_ms_median": "float", "solve_ms_p95": "float", "solve_ms_max": "float",
+        "iterations_mean": "float", "iterations_max": "int", "realtime_factor": "float",
+        "steps": "int", "flown_s": "float", "end_reason": "str", "wall_s": "float",
+    })
+    return types
+
+
+def _plain(value):
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def encounter_metrics(result, nmac="snmac", well_clear="f3442") -> dict:
+    """Every per-encounter metric of one :class:`~evade.sim.simulator.SimulationResult`.
+
+    :func:`separation_metrics` (with the ``nmac``, ``lowc`` and ``within_<name>``
+    cylinders of :func:`threshold_columns`), the fields :data:`RUN_METRIC_KEYS`
+    of ``result.metrics``, ``flown_s`` (flown duration) and ``alerted``
+    (at least one evasion-mode activation). Values are plain Python scalars.
+    """
+    nmac = parse_threshold(nmac, "nmac")
+    well_clear = parse_threshold(well_clear, "well_clear")
+    out = separation_metrics(result.time, result.host_position, result.bogey_position,
+                             result.scenario.collision_radius,
+                             threshold_columns(nmac, well_clear))
+    run = result.metrics
+    for key in RUN_METRIC_KEYS:
+        out[key] = getattr(run, key)
+    out["flown_s"] = run.duration_s
+    out["alerted"] = run.evasion_activations > 0
+    return {key: _plain(value) for key, value in out.items()}

@@ -1,0 +1,289 @@
+"""The encounter distribution of a Monte Carlo campaign, reproducible from a seed.
+
+One *encounter* is a :class:`~evade.sim.scenario.Scenario`: the host flies a
+straight leg (course 090, i.e. east) at its cruise speed; 1 to 3 bogeys fly
+straight lines at constant speed and altitude. :func:`sample_encounter` draws
+one from an :class:`EncounterDistribution` with ``numpy.random.default_rng(seed)``;
+the same seed always gives the same scenario (on any machine: only numpy's
+``Generator`` and arithmetic are involved).
+
+What is sampled (defaults of :class:`EncounterDistribution`)
+------------------------------------------------------------
+================================  ==========================================================
+bogey count                       1, 2 or 3 with probabilities 0.60, 0.25, 0.15
+incident angle (each bogey)       uniform over the circle, [-180, 180) deg (0 = head-on,
+                                  the convention of :mod:`evade.sim.scenario`)
+bogey speed (each bogey)          uniform [2, 20] m/s (the paper flies 2-30 m/s; above
+                                  ~20 m/s the 50 m laser leaves < 2 s of warning)
+host cruise speed                 uniform over {2.0, 2.5, ..., 5.0} m/s (paper: 3 m/s)
+host altitude                     uniform over {10, 20, 30} m AGL (paper: 10 m)
+horizontal offset at the          Laplace(0, 8 m) truncated to |h| <= 60 m: most of the
+unavoided closest approach        mass near 0, so that many unequipped encounters are
+(each bogey, + = host's left)     NMACs; P(|h| < 15.24 m) ~ 0.85
+vertical offset at the            Laplace(0, 3 m) truncated to |v| <= 20 m and to a bogey
+unavoided closest approach        altitude >= 2 m AGL; P(|v| < 4.57 m) ~ 0.78
+time of the unavoided closest     first bogey uniform [8, 20] s; further bogeys the first's
+approach t_cpa (each bogey)       t_cpa + uniform [-3, 3] s, at least 4 s ("arriving within
+                                  a few seconds of each other")
+sensor profile                    a campaign option, ``"laser"`` (50 m) by default
+duration                          latest t_cpa + 15 s (time to rejoin the course)
+================================  ==========================================================
+
+Truncations are done by redrawing (rejection), so the kept values keep the
+Laplace shape inside the bounds.
+
+Derived quantities
+------------------
+* ``start_range_m`` of a bogey is set so that, unavoided, its closest
+  approach happens exactly at its t_cpa: the along-track distance is
+  ``closing_speed * t_cpa`` and ``start_range = hypot(closing * t_cpa, h, v)``,
+  but at least ``hypot(h, v) + 1 m`` (the scenario requires start range >
+  miss distance; it only matters when the closing speed is almost 0). The
+  closing speed is ``|v_bogey - v_host|`` of the unavoided geometry.
+* ``host.route_length`` = cruise * duration + 100 m, so the run never ends
+  at the end of the leg.
+* ``planner.time_budget_ms = 0``: the solver's wall-clock budget is switched
+  off (it is then bounded by ``planner.max_iterations`` alone). With a budget
+  the number of iterations, hence the trajectory, would depend on how loaded
+  the machine is (a campaign loads every core) and on which machine flew the
+  encounter; without it an encounter is a pure function of its scenario, so a
+  row of a campaign is reproduced exactly when the encounter is re-flown
+  alone, locally or on a Dask worker. (At the 40 ms period the median solve
+  takes well under 1 ms, so the budget does not bind in practice anyway.)
+* ``seed`` of the scenario (sensor noise and detection draws) is the
+  encounter seed.
+
+Why a grid for cruise speed and altitude: the tracking law of eq. (7) is
+designed per trim (cruise velocity and position) by an output-feedback LQR
+solve that costs ~0.17 s, longer than flying an encounter; on a grid the
+campaign workers compute each gain once and reuse it (see
+:mod:`evade.campaign.runner`). The absolute course is fixed (090): without wind
+or terrain the problem is invariant under rotation, and the incident angle
+covers every relative direction.
+
+Encounter seeds
+---------------
+Encounter ``i`` of a campaign with seed ``s`` has the seed
+:func:`encounter_seed` ``(s, i)``: 63 bits of
+``numpy.random.SeedSequence(entropy=s, spawn_key=(i,))`` (the ``i``-th child of
+``SeedSequence(s)``), so encounters are statistically independent, each can be
+generated alone (no need to draw the first ``i - 1``), and extending a campaign
+(a larger ``n``) keeps the encounters it already has. The seed is stored in
+every results row; :func:`sample_encounter` with it regenerates the encounter.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..errors import ConfigError
+from ..sim.scenario import Scenario, scenario_from_dict
+
+_PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+_NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+ROUTE_MARGIN_M = 100.0  # m of leg beyond cruise * duration
+MIN_RANGE_MARGIN_M = 1.0  # m: start range at least the miss distance plus this
+MAX_REDRAWS = 10_000  # rejection sampling guard
+
+
+class EncounterDistribution(BaseModel):
+    """Ranges of the sampled encounter parameters (module doc; SI units, degrees).
+
+    Every field has a documented default; change any of them to define another
+    distribution (e.g. ``EncounterDistribution(sensor="vision")``). The whole
+    record is stored with a campaign's results, and ``resume`` refuses to
+    continue a campaign with a different one.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    bogey_count_probabilities: tuple[_NonNegativeFloat, ...] = (0.60, 0.25, 0.15)
+    """P(1 bogey), P(2 bogeys), ...; sums to 1."""
+    incident_angle_deg: tuple[float, float] = (-180.0, 180.0)
+    """uniform [lo, hi) [deg]; 0 = head-on."""
+    bogey_speed: tuple[_NonNegativeFloat, _NonNegativeFloat] = (2.0, 20.0)
+    """uniform [lo, hi] [m/s]."""
+    cruise_speeds: tuple[_PositiveFloat, ...] = (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0)
+    """host cruise speed, uniform over these values [m/s]."""
+    altitudes: tuple[float, ...] = (10.0, 20.0, 30.0)
+    """host altitude AGL, uniform over these values [m]."""
+    horizontal_offset_scale: _PositiveFloat = 8.0
+    """Laplace scale b of the horizontal miss distance [m]."""
+    horizontal_offset_max: _PositiveFloat = 60.0
+    """truncation |h| <= this [m]."""
+    vertical_offset_scale: _PositiveFloat = 3.0
+    """Laplace scale b of the vertical miss distance [m]."""
+    vertical_offset_max: _PositiveFloat = 20.0
+    """truncation |v| <= this [m]."""
+    min_bogey_altitude: float = 2.0
+    """bogeys fly at least this high AGL [m]."""
+    t_cpa: tuple[_PositiveFloat, _PositiveFloat] = (8.0, 20.0)
+    """first bogey's time of unavoided closest approach, uniform [lo, hi] [s]."""
+    t_cpa_spread: _NonNegativeFloat = 3.0
+    """further bogeys: the first's t_cpa + uniform [-spread, spread] [s]."""
+    t_cpa_min: _PositiveFloat = 4.0
+    """no closest approach earlier than this [s]."""
+    after_cpa: _PositiveFloat = 15.0
+    """flown after the latest closest approach [s]."""
+    sensor: Literal["laser", "vision"] = "laser"
+    """sensor profile of the host (50 m laser, 100 m vision)."""
+    horizon: Annotated[int, Field(ge=2, le=1000)] = 100
+    """MPC horizon N."""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        p = self.bogey_count_probabilities
+        if not p or abs(sum(p) - 1.0) > 1e-9:
+            raise ValueError("bogey_count_probabilities: must be non-empty and sum to 1")
+        for name in ("incident_angle_deg", "bogey_speed", "t_cpa"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+                raise ValueError(f"{name}: needs finite bounds with lo <= hi")
+        if not self.cruise_speeds:
+            raise ValueError("cruise_speeds: needs at least one value")
+        if not self.altitudes or not all(math.isfinite(a) for a in self.altitudes):
+            raise ValueError("altitudes: needs at least one finite value")
+        if self.min_bogey_altitude > min(self.altitudes) + self.vertical_offset_max:
+            raise ValueError("min_bogey_altitude: unreachable with these altitudes and "
+                             "vertical_offset_max")
+        return self
+
+    @property
+    def max_bogeys(self) -> int:
+        return len(self.bogey_count_probabilities)
+
+
+def make_distribution(**fields) -> EncounterDistribution:
+    """An :class:`EncounterDistribution`, with ConfigError (field: reason) if invalid."""
+    try:
+        return EncounterDistribution(**fields)
+    except ValidationError as error:
+        first = error.errors()[0]
+        location = ".".join(str(p) for p in first["loc"]) or "distribution"
+        message = first["msg"]
+        if message.startswith("Value error, "):
+            field, _, rest = message[len("Value error, "):].partition(": ")
+            location, message = (field, rest) if rest else (location, field)
+        raise ConfigError(location, message) from None
+
+
+def encounter_seed(campaign_seed: int, index: int) -> int:
+    """The seed of encounter ``index`` of campaign ``campaign_seed`` (module doc)."""
+    if int(campaign_seed) < 0 or int(index) < 0:
+        raise ConfigError("seed", "campaign seed and encounter index must be >= 0")
+    sequence = np.random.SeedSequence(entropy=int(campaign_seed), spawn_key=(int(index),))
+    return int(sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def closing_speed(cruise_speed: float, bogey_speed: float, incident_angle_deg: float) -> float:
+    """|v_bogey - v_host| [m/s] of the unavoided geometry (0 deg = head-on)."""
+    a = math.radians(incident_angle_deg)
+    return math.hypot(cruise_speed + bogey_speed * math.cos(a), bogey_speed * math.sin(a))
+
+
+def _truncated_laplace(rng: np.random.Generator, scale: float, lo: float, hi: float) -> float:
+    for _ in range(MAX_REDRAWS):
+        value = float(rng.laplace(0.0, scale))
+        if lo <= value <= hi:
+            return value
+    return float(min(max(0.0, lo), hi))  # pragma: no cover - bounds always contain 0 here
+
+
+def sample_encounter(distribution: EncounterDistribution | None = None, seed: int = 0, *,
+                     name: str | None = None) -> Scenario:
+    """Draw one encounter from ``distribution`` with ``numpy.random.default_rng(seed)``.
+
+    The draws happen in a fixed order (bogey count, cruise speed, altitude, then
+    for each bogey: speed, incident angle, horizontal offset, vertical offset,
+    t_cpa), so a seed always gives the same scenario. ``name`` defaults to
+    ``encounter-<seed>``.
+    """
+    d = distribution if distribution is not None else EncounterDistribution()
+    seed = int(seed)
+    if not 0 <= seed < 2**63:
+        raise ConfigError("seed", "must be in [0, 2**63)")
+    rng = np.random.default_rng(seed)
+    count = int(rng.choice(len(d.bogey_count_probabilities),
+                           p=np.asarray(d.bogey_count_probabilities))) + 1
+    cruise = float(d.cruise_speeds[int(rng.integers(len(d.cruise_speeds)))])
+    altitude = float(d.altitudes[int(rng.integers(len(d.altitudes)))])
+    bogeys, t_cpas = [], []
+    v_low = max(-d.vertical_offset_max, d.min_bogey_altitude - altitude)
+    for j in range(count):
+        speed = float(rng.uniform(*d.bogey_speed))
+        lo, hi = d.incident_angle_deg
+        angle = float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+        offset = _truncated_laplace(rng, d.horizontal_offset_scale,
+                                    -d.horizontal_offset_max, d.horizontal_offset_max)
+        vertical = _truncated_laplace(rng, d.vertical_offset_scale, v_low,
+                                      d.vertical_offset_max)
+        if j == 0:
+            t_cpa = float(rng.uniform(*d.t_cpa))
+        else:
+            t_cpa = t_cpas[0] + float(rng.uniform(-d.t_cpa_spread, d.t_cpa_spread))
+        t_cpa = max(t_cpa, d.t_cpa_min)
+        closing = closing_speed(cruise, speed, angle)
+        miss = math.hypot(offset, vertical)
+        start_range = max(math.hypot(closing * t_cpa, miss), miss + MIN_RANGE_MARGIN_M)
+        t_cpas.append(t_cpa)
+        bogeys.append({"speed": speed, "incident_angle_deg": angle, "offset_m": offset,
+                       "vertical_offset_m": vertical, "start_range_m": start_range})
+    duration = round(max(t_cpas) + d.after_cpa, 2)
+    label = name if name is not None else f"encounter-{seed}"
+    return scenario_from_dict({
+        "name": label,
+        "description": f"campaign encounter, seed {seed}, {count} bogey(s), {d.sensor}",
+        "duration_s": duration,
+        "seed": seed,
+        "host": {"cruise_speed": cruise, "altitude": altitude, "course_deg": 90.0,
+                 "route_length": round(cruise * duration + ROUTE_MARGIN_M, 1)},
+        "bogeys": bogeys,
+        "sensor": {"profile": d.sensor},
+        "planner": {"horizon": d.horizon, "time_budget_ms": 0.0},
+    })
+
+
+def encounter_parameters(scenario: Scenario, max_bogeys: int = 3) -> dict:
+    """The encounter's parameters, flattened (``bogey<j>_*`` padded with None).
+
+    Besides the scenario's own fields, ``bogey<j>_closing_speed`` [m/s] and
+    ``bogey<j>_t_cpa_s`` (time of the unavoided closest approach) are derived,
+    and ``t_cpa_s`` / ``closing_speed`` are those of the first bogey.
+    """
+    host = scenario.host
+    row = {
+        "n_bogeys": len(scenario.bogeys),
+        "host_cruise_speed": float(host.cruise_speed),
+        "host_altitude": float(host.altitude),
+        "sensor_profile": scenario.sensor.profile,
+        "duration_s": float(scenario.duration_s),
+        "horizon": int(scenario.planner.horizon),
+    }
+    for j in range(max(max_bogeys, len(scenario.bogeys))):
+        keys = ("speed", "incident_angle_deg", "offset_m", "vertical_offset_m",
+                "start_range_m", "closing_speed", "t_cpa_s")
+        if j >= len(scenario.bogeys):
+            row.update({f"bogey{j}_{k}": None for k in keys})
+            continue
+        b = scenario.bogeys[j]
+        closing = closing_speed(host.cruise_speed, b.speed, b.incident_angle_deg)
+        along = math.sqrt(max(b.start_range_m**2 - b.offset_m**2 - b.vertical_offset_m**2,
+                              0.0))
+        t_cpa = along / closing if closing > 1e-9 else math.inf
+        row.update({
+            f"bogey{j}_speed": float(b.speed),
+            f"bogey{j}_incident_angle_deg": float(b.incident_angle_deg),
+            f"bogey{j}_offset_m": float(b.offset_m),
+            f"bogey{j}_vertical_offset_m": float(b.vertical_offset_m),
+            f"bogey{j}_start_range_m": float(b.start_range_m),
+            f"bogey{j}_closing_speed": float(closing),
+            f"bogey{j}_t_cpa_s": float(t_cpa),
+        })
+    row["closing_speed"] = row.get("bogey0_closing_speed")
+    row["t_cpa_s"] = row.get("bogey0_t_cpa_s")
+    return row

@@ -1,0 +1,221 @@
+"""Campaign figures (matplotlib on an Agg canvas: Figure objects, no pyplot state).
+
+* :func:`separation_histogram`: minimum 3-D separation, avoidance on vs off
+  (log-x), with the collision radius and the sNMAC horizontal and vertical
+  sizes marked;
+* :func:`risk_ratio_figure`: risk ratio with its bootstrap 95 % interval
+  against a swept or binned parameter (default: bogey speed bins);
+* :func:`cpa_scatter`: horizontal vs vertical separation at the closest
+  approach, off and on side by side, coloured by outcome (collision / NMAC /
+  clear), the NMAC cylinder and the collision radius drawn.
+
+:func:`save_campaign_figures` writes all three as PNG files.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle, Wedge
+
+from .aggregate import aggregate_by
+from .daa_metrics import THRESHOLDS, parse_threshold
+
+DPI = 120
+ON_COLOUR = "#1f77b4"
+OFF_COLOUR = "#7f7f7f"
+OUTCOME_COLOURS = {"collision": "#d62728", "NMAC": "#ff7f0e", "clear": "#2ca02c"}
+
+
+def _figure(width=8.0, height=4.8) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _ok(table):
+    if "status" in table.columns:
+        return table[table["status"] == "ok"]
+    return table
+
+
+def _values(frame, column):
+    if column not in frame.columns:
+        return np.array([])
+    v = frame[column].to_numpy(dtype=float, na_value=np.nan)
+    return v[np.isfinite(v)]
+
+
+def separation_histogram(table, *, collision_radius: float = 5.0, nmac="snmac",
+                         bins: int = 40) -> Figure:
+    """Histogram of the minimum 3-D separation with avoidance on and off (log-x)."""
+    frame = _ok(table)
+    nmac = parse_threshold(nmac, "nmac")
+    on = _values(frame, "min_separation_m_on")
+    off = _values(frame, "min_separation_m_off")
+    fig = _figure()
+    ax = fig.add_subplot()
+    both = np.concatenate([on, off])
+    if both.size:
+        lo = max(min(both.min(), collision_radius) * 0.8, 0.05)
+        hi = max(both.max(), nmac.horizontal_m) * 1.2
+        edges = np.geomspace(lo, hi, bins + 1)
+        ax.hist(off, bins=edges, color=OFF_COLOUR, alpha=0.55,
+                label=f"avoidance off (n = {off.size})")
+        ax.hist(on, bins=edges, histtype="step", linewidth=2.0, color=ON_COLOUR,
+                label=f"avoidance on (n = {on.size})")
+        ax.set_xscale("log")
+    ax.axvline(collision_radius, color=OUTCOME_COLOURS["collision"], linestyle="--",
+               label=f"collision {collision_radius:g} m")
+    ax.axvline(nmac.horizontal_m, color=OUTCOME_COLOURS["NMAC"], linestyle="--",
+               label=f"{nmac.name} horizontal {nmac.horizontal_m:.1f} m")
+    ax.axvline(nmac.vertical_m, color=OUTCOME_COLOURS["NMAC"], linestyle=":",
+               label=f"{nmac.name} vertical {nmac.vertical_m:.2f} m")
+    ax.set_xlabel("minimum 3-D separation [m]")
+    ax.set_ylabel("encounters")
+    ax.set_title("Minimum separation per encounter, avoidance on vs off")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def default_bins(values, count: int = 6):
+    """About ``count`` equal-population bin edges of ``values`` (rounded)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None
+    edges = np.unique(np.round(np.quantile(v, np.linspace(0, 1, count + 1)), 1))
+    if edges.size < 2:
+        return None
+    edges[0] = min(edges[0], v.min())
+    edges[-1] = max(edges[-1], v.max())
+    return edges
+
+
+def risk_ratio_figure(table, column: str = "bogey0_speed", bins=None, *,
+                      label: str | None = None, n_bootstrap: int = 2000) -> Figure:
+    """Risk ratio (and its bootstrap 95 % interval) per value or bin of ``column``.
+
+    ``bins``: bin edges, ``"auto"``/None for about six equal-population bins of
+    a campaign (for a sweep column with few distinct values, pass
+    ``bins=False`` to group by value).
+    """
+    frame = _ok(table)
+    fig = _figure()
+    ax = fig.add_subplot()
+    if column not in frame.columns or frame.empty:
+        ax.text(0.5, 0.5, f"no data for {column}", ha="center", transform=ax.transAxes)
+        return fig
+    values = frame[column]
+    if bins is False:
+        edges = None
+    elif bins is None or (isinstance(bins, str) and bins == "auto"):
+        distinct = values.dropna().unique()
+        edges = None if len(distinct) <= 8 else default_bins(values)
+    else:
+        edges = bins
+    by = aggregate_by(frame, column, bins=edges, n_bootstrap=n_bootstrap)
+    if by.empty:
+        ax.text(0.5, 0.5, "no data", ha="center", transform=ax.transAxes)
+        return fig
+    x = by["bin_mid"].to_numpy(float) if edges is not None else by[column].to_numpy(float)
+    ratio = by["risk_ratio"].to_numpy(dtype=float, na_value=np.nan)
+    lo = by["risk_ratio_lo"].to_numpy(dtype=float, na_value=np.nan)
+    hi = by["risk_ratio_hi"].to_numpy(dtype=float, na_value=np.nan)
+    finite = np.isfinite(ratio)
+    err = np.vstack([np.where(finite, ratio - lo, 0.0), np.where(finite, hi - ratio, 0.0)])
+    err = np.nan_to_num(np.clip(err, 0.0, None))
+    ax.errorbar(x[finite], ratio[finite], yerr=err[:, finite], fmt="o", capsize=4,
+                color=ON_COLOUR, label="risk ratio, bootstrap 95 % interval")
+    if edges is not None:
+        for row in by.itertuples():
+            ax.axvspan(row.bin_low, row.bin_high, color="0.9" if row.Index % 2 else "0.96",
+                       zorder=0)
+    for xi, r, n_, eq, uneq in zip(x, ratio, by["n"], by["nmac_equipped"],
+                                   by["nmac_unequipped"], strict=True):
+        text = f"n={n_}\n{eq}/{uneq}"
+        y = r if math.isfinite(r) else 0.0
+        ax.annotate(text, (xi, y), textcoords="offset points", xytext=(6, 6), fontsize=7)
+    ax.axhline(1.0, color="0.4", linestyle="--", linewidth=1, label="ratio 1 (no benefit)")
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel(label or column)
+    ax.set_ylabel("P(NMAC | on) / P(NMAC | off)")
+    ax.set_title(f"Risk ratio against {label or column} "
+                 "(annotations: encounters, NMAC on/off)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def _outcomes(frame, suffix, nmac_column):
+    collision = frame[f"collision{suffix}"].fillna(False).astype(bool).to_numpy()
+    nmac = frame[f"{nmac_column}{suffix}"].fillna(False).astype(bool).to_numpy()
+    return np.where(collision, "collision", np.where(nmac, "NMAC", "clear"))
+
+
+def cpa_scatter(table, *, nmac="snmac", collision_radius: float = 5.0) -> Figure:
+    """Horizontal vs vertical separation at the closest approach, off | on, by outcome."""
+    frame = _ok(table)
+    threshold = parse_threshold(nmac, "nmac")
+    column = "nmac"
+    for name, named in THRESHOLDS.items():
+        if named == threshold and f"within_{name}_on" in frame.columns:
+            column = f"within_{name}"
+    fig = _figure(11.0, 4.8)
+    axes = fig.subplots(1, 2, sharex=True, sharey=True)
+    limit_h, limit_v = threshold.horizontal_m * 2.5, threshold.vertical_m * 3.0
+    for ax, suffix, title in ((axes[0], "_off", "avoidance off"),
+                              (axes[1], "_on", "avoidance on")):
+        if f"horizontal_separation_at_min_m{suffix}" not in frame.columns:
+            continue
+        h = frame[f"horizontal_separation_at_min_m{suffix}"].to_numpy(float, na_value=np.nan)
+        v = frame[f"vertical_separation_at_min_m{suffix}"].to_numpy(float, na_value=np.nan)
+        outcome = _outcomes(frame, suffix, column if f"{column}{suffix}" in frame.columns
+                            else "nmac")
+        if h.size:
+            limit_h = max(limit_h, float(np.nanpercentile(h, 90)) * 1.1)
+            limit_v = max(limit_v, float(np.nanpercentile(v, 90)) * 1.1)
+        for name, colour in OUTCOME_COLOURS.items():
+            mask = outcome == name
+            ax.scatter(h[mask], v[mask], s=10, color=colour, alpha=0.7,
+                       label=f"{name} ({int(mask.sum())})")
+        ax.add_patch(Rectangle((0, 0), threshold.horizontal_m, threshold.vertical_m,
+                               fill=False, edgecolor=OUTCOME_COLOURS["NMAC"], linestyle="--",
+                               label=f"{threshold.name} cylinder"))
+        ax.add_patch(Wedge((0, 0), collision_radius, 0, 90, fill=False,
+                           edgecolor=OUTCOME_COLOURS["collision"], linestyle="--",
+                           label=f"collision {collision_radius:g} m"))
+        ax.set_title(f"{title}: geometry at the closest approach")
+        ax.set_xlabel("horizontal separation at min 3-D separation [m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_ylabel("vertical separation [m]")
+    axes[0].set_xlim(0, limit_h)
+    axes[0].set_ylim(0, limit_v)
+    return fig
+
+
+def save_campaign_figures(table, folder, *, nmac="snmac", collision_radius: float = 5.0,
+                          column: str = "bogey0_speed", bins=None) -> dict[str, str]:
+    """Write the three campaign figures into ``folder``; return {name: path}."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    figures = {
+        "separation_histogram": separation_histogram(
+            table, collision_radius=collision_radius, nmac=nmac),
+        "risk_ratio": risk_ratio_figure(table, column, bins,
+                                        label="bogey speed [m/s]"
+                                        if column == "bogey0_speed" else None),
+        "cpa_geometry": cpa_scatter(table, nmac=nmac, collision_radius=collision_radius),
+    }
+    paths = {}
+    for name, fig in figures.items():
+        path = folder / f"{name}.png"
+        fig.savefig(path, dpi=DPI, format="png")
+        paths[name] = str(path)
+    return paths
