@@ -9,7 +9,16 @@ predicted position of bogey ``l`` at horizon step ``k``::
     P(d)      = 1 / (d^T G d + epsilon),   G = diag(g_x, g_y, g_z)     (8)
     S(x)      = 1/2 w_S [ max(0, |v_h| - v_max)^2 + max(0, v_z - c_max)^2
                         + max(0, -d_max - v_z)^2 + max(0, z_floor - z)^2 ]
-    F(x_N)    = 1/2 e_N^T Q_F e_N + S(x_N) + sum_l w_P P(d_l)
+    F(x_N)    = 1/2 e_N^T Q_F e_N + S(x_N) + sum_l w_P P(d_l) + O(x_N)
+
+The environment adds two terms to every state (stage and terminal):
+
+* terrain: the altitude floor is above the ground ``h(x, y)`` (a sum of
+  Gaussian hills), ``max(0, z_floor + h(x, y) - z)^2`` inside S(x);
+* stationary obstacles (buildings: boxes and vertical cylinders) treated as the
+  paper treats stationary obstacles, eq. (8) with ``G = I`` on the distance
+  ``d_o`` from the vehicle to the nearest point of each solid:
+  ``O(x) = sum_o w_O / (d_o^2 + epsilon_O)``, in every mode.
 
 ``Q``, ``R`` and ``Q_F`` are diagonal. The proximity penalty has the paper's two
 variants: always on (``sigma_min <= 0``), or on only while the 3-D distance is
@@ -49,6 +58,10 @@ class CostParams(NamedTuple):
     proximity_shape: tuple  # 3 floats, diag G [1/m^2 scaling of each axis]
     proximity_epsilon: float  # epsilon of eq. (8)
     proximity_radius: float  # sigma_min [m]; <= 0 means always on
+    hills: np.ndarray  # (K, 4) terrain: x, y [m], peak height [m], width sigma [m]
+    buildings: np.ndarray  # (M, 7) kind (0 box, 1 cylinder), cx, cy, base z, a, b, height [m]
+    obstacle_gain: float  # w_O of the stationary obstacles
+    obstacle_epsilon: float  # epsilon_O [m^2]
 
 
 @inline_kernel
@@ -86,6 +99,47 @@ def proximity_penalty(cost, dx, dy, dz):
 
 
 @inline_kernel
+def terrain_height(hills, x, y):
+    """Ground height h(x, y) [m] and its slopes (dh/dx, dh/dy) from Gaussian hills (K, 4)."""
+    h = 0.0
+    hx = 0.0
+    hy = 0.0
+    for i in range(hills.shape[0]):
+        dx = x - hills[i, 0]
+        dy = y - hills[i, 1]
+        inv = 1.0 / (hills[i, 3] * hills[i, 3])
+        e = hills[i, 2] * np.exp(-0.5 * (dx * dx + dy * dy) * inv)
+        h += e
+        hx -= e * dx * inv
+        hy -= e * dy * inv
+    return h, hx, hy
+
+
+@inline_kernel
+def building_offset(building, x, y, z):
+    """Offset (dx, dy, dz) [m] from the nearest point of one building to ``(x, y, z)``."""
+    top = building[3] + building[6]
+    dz = 0.0
+    if z < building[3]:
+        dz = z - building[3]
+    elif z > top:
+        dz = z - top
+    rx = x - building[1]
+    ry = y - building[2]
+    if building[0] == 0.0:  # box with half-widths a, b
+        dx = rx - building[4] if rx > building[4] else (rx + building[4] if rx < -building[4]
+                                                           else 0.0)
+        dy = ry - building[5] if ry > building[5] else (ry + building[5] if ry < -building[5]
+                                                           else 0.0)
+        return dx, dy, dz
+    r = np.sqrt(rx * rx + ry * ry)  # vertical cylinder of radius a
+    if r <= building[4] or r == 0.0:
+        return 0.0, 0.0, dz
+    scale = (r - building[4]) / r
+    return rx * scale, ry * scale, dz
+
+
+@inline_kernel
 def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
     """Tracking, S(x) and proximity terms at state ``X[k]`` with weights ``q``."""
     p0, p1, p2 = cost.position_index
@@ -103,7 +157,10 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
     over_speed = max(0.0, np.sqrt(vx * vx + vy * vy) - cost.speed_limit)
     over_climb = max(0.0, vz - cost.climb_limit)
     over_descent = max(0.0, -cost.descent_limit - vz)
-    below_floor = max(0.0, cost.altitude_floor - X[k, p2])
+    ground = 0.0
+    if cost.hills.shape[0] > 0:
+        ground = terrain_height(cost.hills, X[k, p0], X[k, p1])[0]
+    below_floor = max(0.0, cost.altitude_floor + ground - X[k, p2])
     value = 0.5 * tracking + 0.5 * cost.admissible_weight * (
         over_speed * over_speed + over_climb * over_climb
         + over_descent * over_descent + below_floor * below_floor)
@@ -113,6 +170,9 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
                 value += cost.proximity_gain * proximity_penalty(
                     cost, X[k, p0] - obstacles[l, k, 0], X[k, p1] - obstacles[l, k, 1],
                     X[k, p2] - obstacles[l, k, 2])
+    for o in range(cost.buildings.shape[0]):
+        dx, dy, dz = building_offset(cost.buildings[o], X[k, p0], X[k, p1], X[k, p2])
+        value += cost.obstacle_gain / (dx * dx + dy * dy + dz * dz + cost.obstacle_epsilon)
     return value
 
 
@@ -140,8 +200,25 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
         lx[v2] += w * (vz - cost.climb_limit)
     if vz < -cost.descent_limit:
         lx[v2] += w * (vz + cost.descent_limit)
-    if X[k, p2] < cost.altitude_floor:
-        lx[p2] += w * (X[k, p2] - cost.altitude_floor)
+    ground = 0.0
+    ground_x = 0.0
+    ground_y = 0.0
+    if cost.hills.shape[0] > 0:
+        ground, ground_x, ground_y = terrain_height(cost.hills, X[k, p0], X[k, p1])
+    below = cost.altitude_floor + ground - X[k, p2]
+    if below > 0.0:
+        lx[p2] -= w * below
+        lx[p0] += w * below * ground_x
+        lx[p1] += w * below * ground_y
+    for o in range(cost.buildings.shape[0]):
+        dx, dy, dz = building_offset(cost.buildings[o], X[k, p0], X[k, p1], X[k, p2])
+        denominator = dx * dx + dy * dy + dz * dz + cost.obstacle_epsilon
+        # the nearest point moves with the vehicle only along the solid's surface, so the
+        # gradient of the squared distance is 2 (dx, dy, dz) (envelope theorem, convex solid)
+        scale = -2.0 * cost.obstacle_gain / (denominator * denominator)
+        lx[p0] += scale * dx
+        lx[p1] += scale * dy
+        lx[p2] += scale * dz
     if cost.proximity_gain != 0.0:
         g0, g1, g2 = cost.proximity_shape
         radius = cost.proximity_radius
@@ -265,6 +342,8 @@ class CostWeights:
     proximity_shape: tuple[float, float, float] = (1.0, 1.0, 1.0)  # diag G
     proximity_epsilon: float = 1.0  # m^2
     proximity_radius: float = 0.0  # sigma_min [m]; 0 = always on
+    obstacle_gain: float = 500.0  # w_O, stationary obstacles (every mode)
+    obstacle_epsilon: float = 1.0  # m^2
 
     def __post_init__(self):
         for name in ("position", "velocity", "proximity_shape"):
@@ -280,6 +359,8 @@ class CostWeights:
             raise ConfigError("proximity_shape", "G must be positive definite (all > 0)")
         if self.proximity_epsilon <= 0:
             raise ConfigError("proximity_epsilon", "epsilon must be > 0")
+        if self.obstacle_epsilon <= 0:
+            raise ConfigError("obstacle_epsilon", "epsilon must be > 0")
 
     def _scalars(self):
         yield from zip(("position",) * 3, self.position, strict=True)
@@ -288,7 +369,8 @@ class CostWeights:
         yield from zip(("input",) * len(self.input or ()), self.input or (), strict=True)
         for name in ("heading", "terminal_factor", "speed_limit", "climb_limit",
                      "descent_limit", "altitude_floor", "admissible_weight",
-                     "proximity_gain", "proximity_epsilon", "proximity_radius"):
+                     "proximity_gain", "proximity_epsilon", "proximity_radius",
+                     "obstacle_gain", "obstacle_epsilon"):
             yield name, getattr(self, name)
 
     def replace(self, **changes) -> CostWeights:
@@ -298,8 +380,12 @@ class CostWeights:
         return replace(self, **changes)
 
 
-def build_cost(model, weights: CostWeights) -> CostParams:
-    """The compiled-side :class:`CostParams` of ``weights`` for ``model``."""
+def build_cost(model, weights: CostWeights, hills=None, buildings=None) -> CostParams:
+    """The compiled-side :class:`CostParams` of ``weights`` for ``model``.
+
+    ``hills`` (K, 4) and ``buildings`` (M, 7) describe the environment (see
+    :class:`CostParams`); both default to none.
+    """
     n, m = model.n_states, model.n_inputs
     q = np.zeros(n)
     q[list(model.position_index)] = weights.position
@@ -326,4 +412,16 @@ def build_cost(model, weights: CostWeights) -> CostParams:
         proximity_shape=tuple(float(v) for v in weights.proximity_shape),
         proximity_epsilon=float(weights.proximity_epsilon),
         proximity_radius=float(weights.proximity_radius),
+        hills=_environment_array(hills, 4, "hills"),
+        buildings=_environment_array(buildings, 7, "buildings"),
+        obstacle_gain=float(weights.obstacle_gain),
+        obstacle_epsilon=float(weights.obstacle_epsilon),
     )
+
+
+def _environment_array(values, width: int, name: str) -> np.ndarray:
+    array = np.zeros((0, width)) if values is None else np.asarray(values, dtype=np.float64)
+    array = np.ascontiguousarray(array.reshape(-1, width) if array.size == 0 else array)
+    if array.ndim != 2 or array.shape[1] != width or not np.all(np.isfinite(array)):
+        raise ConfigError(name, f"must be a finite array of shape (count, {width})")
+    return array

@@ -96,14 +96,12 @@ def test_times_of_closest_approach_and_duration(sample):
     for s in sample:
         row = encounter_parameters(s, DEFAULT.max_bogeys)
         t = [row[f"bogey{j}_t_cpa_s"] for j in range(len(s.bogeys))]
-        assert DEFAULT.t_cpa[0] - 1e-6 <= t[0] <= DEFAULT.t_cpa[1] + 1e-6 or \
-            row["bogey0_closing_speed"] < 0.5  # the 1 m floor only for ~0 closing speed
+        assert DEFAULT.t_cpa[0] - 1e-6 <= t[0] <= DEFAULT.t_cpa[1] + 1e-6
         for tj in t[1:]:
-            if math.isfinite(tj):
-                assert tj >= DEFAULT.t_cpa_min - 1e-6
-                assert abs(tj - t[0]) <= DEFAULT.t_cpa_spread + 1e-6 or tj == DEFAULT.t_cpa_min
-        finite = [x for x in t if math.isfinite(x)]
-        assert s.duration_s == pytest.approx(max(finite) + DEFAULT.after_cpa, abs=0.006)
+            assert tj >= DEFAULT.t_cpa_min - 1e-6
+            assert abs(tj - t[0]) <= DEFAULT.t_cpa_spread + 1e-6 or \
+                tj == pytest.approx(DEFAULT.t_cpa_min)
+        assert s.duration_s == pytest.approx(max(t) + DEFAULT.after_cpa, abs=0.006)
         for j in range(len(s.bogeys), DEFAULT.max_bogeys):
             assert row[f"bogey{j}_speed"] is None
 

@@ -217,17 +217,19 @@ def aggregate_by(table, column: str, bins=None, *, n_bootstrap: int = N_BOOTSTRA
         raise ConfigError("column", f"no column {column!r} in the results")
     if bins is not None:
         edges = np.asarray(bins, dtype=float)
-        groups = pd.cut(frame[column].astype(float), edges, include_lowest=True)
-        grouped = frame.groupby(groups, observed=True, sort=True)
+        codes = pd.cut(frame[column].astype(float), edges, include_lowest=True, labels=False)
+        grouped = frame.groupby(codes, sort=True, dropna=True)
     else:
         grouped = frame.groupby(column, sort=True, dropna=True)
     rows = []
     for value, group in grouped:
         agg = aggregate(group, n_bootstrap=n_bootstrap, seed=seed, confidence=confidence)
-        row = {column: value if bins is None else str(value)}
         if bins is not None:
-            row.update(bin_low=float(value.left), bin_high=float(value.right),
-                       bin_mid=float(value.mid))
+            low, high = float(edges[int(value)]), float(edges[int(value) + 1])
+            row = {column: f"[{low:g}, {high:g}]", "bin_low": low, "bin_high": high,
+                   "bin_mid": 0.5 * (low + high)}
+        else:
+            row = {column: value}
         ci = agg.get("risk_ratio_ci") or [math.nan, math.nan]
         lowc_ci = agg.get("lowc_ratio_ci") or [math.nan, math.nan]
         row.update({

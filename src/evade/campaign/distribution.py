@@ -35,11 +35,13 @@ Laplace shape inside the bounds.
 Derived quantities
 ------------------
 * ``start_range_m`` of a bogey is set so that, unavoided, its closest
-  approach happens exactly at its t_cpa: the along-track distance is
-  ``closing_speed * t_cpa`` and ``start_range = hypot(closing * t_cpa, h, v)``,
-  but at least ``hypot(h, v) + 1 m`` (the scenario requires start range >
-  miss distance; it only matters when the closing speed is almost 0). The
-  closing speed is ``|v_bogey - v_host|`` of the unavoided geometry.
+  approach happens exactly at its t_cpa: the along-track distance (along the
+  relative velocity) is ``closing_speed * t_cpa`` and ``start_range =
+  hypot(closing * t_cpa, h, v)``. The along-track distance is at least 1 cm
+  (the scenario requires start range > miss distance); that floor only acts
+  when the bogey almost matches the host's velocity (closing speed below
+  ~1 mm/s), and then the bogey starts at its closest point. The closing speed
+  is ``|v_bogey - v_host|`` of the unavoided geometry.
 * ``host.route_length`` = cruise * duration + 100 m, so the run never ends
   at the end of the leg.
 * ``planner.time_budget_ms = 0``: the solver's wall-clock budget is switched
@@ -87,7 +89,7 @@ _PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 _NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 ROUTE_MARGIN_M = 100.0  # m of leg beyond cruise * duration
-MIN_RANGE_MARGIN_M = 1.0  # m: start range at least the miss distance plus this
+MIN_ALONG_TRACK_M = 0.01  # m: the bogey starts at least this far before its closest point
 MAX_REDRAWS = 10_000  # rejection sampling guard
 
 
@@ -229,7 +231,7 @@ def sample_encounter(distribution: EncounterDistribution | None = None, seed: in
         t_cpa = max(t_cpa, d.t_cpa_min)
         closing = closing_speed(cruise, speed, angle)
         miss = math.hypot(offset, vertical)
-        start_range = max(math.hypot(closing * t_cpa, miss), miss + MIN_RANGE_MARGIN_M)
+        start_range = math.hypot(max(closing * t_cpa, MIN_ALONG_TRACK_M), miss)
         t_cpas.append(t_cpa)
         bogeys.append({"speed": speed, "incident_angle_deg": angle, "offset_m": offset,
                        "vertical_offset_m": vertical, "start_range_m": start_range})

@@ -399,6 +399,22 @@ def _run_pool_inner(jobs: Iterator[Job], workers: int, deliver, tick, stats):
         # else: a fresh pool goes on with the remaining jobs
 
 
+def check_scheduler(scheduler) -> None:
+    """ConfigError unless ``scheduler`` is None, a ``distributed.Client`` or an address
+    (and dask.distributed is installed)."""
+    if scheduler is None:
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError("scheduler", "needs dask[distributed]: pip install "
+                                       "'evade[campaign]'") from None
+    if isinstance(scheduler, Client):
+        return
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise ConfigError("scheduler", f"not a Dask scheduler address: {scheduler!r}")
+
+
 def _dask_client(scheduler):
     try:
         from distributed import Client
@@ -673,7 +689,12 @@ def _write_atomic(table: pa.Table, path: Path) -> None:
 
 
 def _to_pandas(table: pa.Table):
-    return table.to_pandas()
+    """pandas with nullable integer and boolean columns (the same dtypes whether or not
+    a column holds nulls, e.g. the metrics of error rows)."""
+    import pandas as pd
+
+    mapping = {pa.int64(): pd.Int64Dtype(), pa.bool_(): pd.BooleanDtype()}
+    return table.to_pandas(types_mapper=mapping.get)
 
 
 def _results_file(path) -> Path:
@@ -703,7 +724,7 @@ def load_results(path):
     if not tables:
         raise ConfigError(str(path), "no results file found")
     table = pa.concat_tables(tables, promote_options="default")
-    frame = table.to_pandas()
+    frame = _to_pandas(table)
     key = "encounter" if "encounter" in frame.columns else "run"
     if key in frame.columns:
         frame = frame.drop_duplicates(key, keep="last").sort_values(key)
@@ -849,6 +870,7 @@ def run_campaign(distribution: EncounterDistribution | None = None, n: int = 100
         raise ConfigError("seed", "must be an integer >= 0")
     if workers is not None and int(workers) < 1:
         raise ConfigError("workers", "must be >= 1")
+    check_scheduler(scheduler)
     nmac = parse_threshold(nmac, "nmac")
     well_clear = parse_threshold(well_clear, "well_clear")
     path = Path(out_path)

@@ -48,6 +48,8 @@ from .runner import (
     _parameter_kinds,
     _progress,
     _say,
+    _to_pandas,
+    check_scheduler,
     execute,
     result_schema,
     session_throughput,
@@ -163,6 +165,7 @@ def run_sweep(base_scenario: Scenario, grid: Mapping[str, Sequence], *, out_path
     write the table as Parquet (incrementally, as a campaign). The returned
     DataFrame carries ``attrs["throughput"]``.
     """
+    check_scheduler(scheduler)
     nmac = parse_threshold(nmac, "nmac")
     well_clear = parse_threshold(well_clear, "well_clear")
     points = grid_points(grid)
@@ -175,11 +178,14 @@ def run_sweep(base_scenario: Scenario, grid: Mapping[str, Sequence], *, out_path
     max_bogeys = max([len(s.bogeys) for s in scenarios] + [1])
     kinds = {key: _kind(grid[key]) for key in grid}
     runs = PAIRED_RUNS if pair else (("", None),)
+    reserved = {"run", "status", "error", "scenario_name", "scenario_json"}
+    if set(grid) & reserved:
+        raise ConfigError(sorted(set(grid) & reserved)[0], "clashes with a result column")
+    # a grid key that is also a parameter column (duration_s) is kept once, as the grid's
+    parameter_kinds = {k: v for k, v in _parameter_kinds(max_bogeys).items() if k not in grid}
     leading = {"run": "int", **{key: kinds[key] for key in grid}, "status": "str",
-               "error": "str", "scenario_name": "str", **_parameter_kinds(max_bogeys),
+               "error": "str", "scenario_name": "str", **parameter_kinds,
                "scenario_json": "str"}
-    if set(grid) & set(_parameter_kinds(max_bogeys)) or set(grid) & {"run", "status"}:
-        raise ConfigError("grid", "a grid key clashes with a result column")
     schema = result_schema(leading, nmac, well_clear,
                            suffixes=tuple(s for s, _ in runs))
     store = None
@@ -200,7 +206,8 @@ def run_sweep(base_scenario: Scenario, grid: Mapping[str, Sequence], *, out_path
             row = {"run": index,
                    **{k: _column_value(v, kinds[k]) for k, v in point.items()},
                    "scenario_name": scenario.name,
-                   **encounter_parameters(scenario, max_bogeys),
+                   **{k: v for k, v in encounter_parameters(scenario, max_bogeys).items()
+                      if k in parameter_kinds},
                    "scenario_json": scenario_json}
             task = {"scenario_json": scenario_json, "runs": flown, "nmac": nmac,
                     "well_clear": well_clear}
@@ -237,7 +244,7 @@ def run_sweep(base_scenario: Scenario, grid: Mapping[str, Sequence], *, out_path
     import pyarrow as pa
 
     table = pa.Table.from_pylist(sorted(rows, key=lambda r: r["run"]), schema=schema)
-    frame = table.to_pandas()
+    frame = _to_pandas(table)
     throughput = session_throughput(stats, suffixes=tuple(s for s, _ in runs))
     throughput["wall_s"] = time.perf_counter() - started
     frame.attrs["throughput"] = throughput

@@ -136,7 +136,11 @@ def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):
         over_speed = ca.fmax(0, speed - cost.speed_limit)
         over_climb = ca.fmax(0, vz - cost.climb_limit)
         over_descent = ca.fmax(0, -cost.descent_limit - vz)
-        below_floor = ca.fmax(0, cost.altitude_floor - x[pi[2]])
+        ground = 0
+        for hx, hy, height, width in np.asarray(cost.hills):
+            ground += height * ca.exp(-0.5 * ((x[pi[0]] - hx) ** 2 + (x[pi[1]] - hy) ** 2)
+                                      / width**2)
+        below_floor = ca.fmax(0, cost.altitude_floor + ground - x[pi[2]])
         value += 0.5 * cost.admissible_weight * (
             over_speed**2 + over_climb**2 + over_descent**2 + below_floor**2)
     # eq. (8), per valid bogey at its predicted position of this step
@@ -152,6 +156,20 @@ def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):
                 d2 = dx * dx + dy * dy + dz * dz
                 penalty = ca.if_else(d2 >= cost.proximity_radius**2, 0, penalty)
             value += cost.proximity_gain * penalty
+    # stationary obstacles: distance to the nearest point of each solid
+    for kind, cx, cy, base, a, b, height in np.asarray(cost.buildings):
+        px, py, pz = x[pi[0]], x[pi[1]], x[pi[2]]
+        dz = ca.fmax(base - pz, 0) + ca.fmin(base + height - pz, 0)
+        if kind == 0.0:
+            rx, ry = px - cx, py - cy
+            dx = ca.fmax(rx - a, 0) + ca.fmin(rx + a, 0)
+            dy = ca.fmax(ry - b, 0) + ca.fmin(ry + b, 0)
+            d2 = dx * dx + dy * dy + dz * dz
+        else:
+            r = ca.sqrt((px - cx) ** 2 + (py - cy) ** 2 + 1e-12)
+            dr = ca.fmax(r - a, 0)
+            d2 = dr * dr + dz * dz
+        value += cost.obstacle_gain / (d2 + cost.obstacle_epsilon)
     return value
 
 

@@ -119,7 +119,29 @@ def _converging(count, mode):
     }
 
 
+def _terrain(profile="laser"):
+    """A route over a hill and past a tower, with a head-on bogey flying above the hill."""
+    suffix = "" if profile == "laser" else "-vision"
+    return {
+        "name": "terrain-buildings" + suffix,
+        "description": "route over a 14 m hill and past a 6 m-radius tower and a block, "
+                       f"head-on bogey 10 m/s 6 m higher; {profile}",
+        "duration_s": 55.0,
+        "host": {"cruise_speed": _CRUISE, "altitude": _ALTITUDE, "course_deg": 90.0,
+                 "route_length": 200.0},
+        "terrain": {"hills": [(45.0, 0.0, 14.0, 12.0), (110.0, -30.0, 8.0, 15.0)]},
+        "buildings": [
+            {"kind": "cylinder", "center": (95.0, 2.0), "radius": 6.0, "height": 40.0},
+            {"kind": "box", "center": (130.0, -9.0), "half_size": (5.0, 4.0), "height": 25.0},
+        ],
+        "bogeys": [{"speed": 10.0, "vertical_offset_m": 6.0, "start_range_m": 150.0}],
+        "sensor": {"profile": profile},
+    }
+
+
 BUILTIN = _catalogue()
+BUILTIN["terrain-buildings"] = _terrain()
+BUILTIN["terrain-buildings-vision"] = _terrain("vision")
 for _mode in ("decentralized", "centralized"):
     _entry = _two_uav(_mode)
     BUILTIN[_entry["name"]] = _entry

@@ -39,13 +39,15 @@ class RunMetrics:
     duration_s: float
     steps: int
     end_reason: str
+    terrain_clearance_m: float = math.inf  # minimum height above the ground
+    obstacle_clearance_m: float = math.inf  # minimum distance to a building
 
     def to_dict(self) -> dict:
         """JSON-ready dict (NaN becomes None)."""
         out = {}
         for key, value in asdict(self).items():
             if isinstance(value, (np.floating, float)):
-                value = None if math.isnan(value) else float(value)
+                value = None if not math.isfinite(value) else float(value)
             elif isinstance(value, (np.integer,)):
                 value = int(value)
             elif isinstance(value, np.bool_):

@@ -68,6 +68,38 @@ class BogeySpec(_Strict):
         return self
 
 
+class TerrainSpec(_Strict):
+    """Ground elevation: a sum of Gaussian hills [x, y, peak height, width sigma] in m."""
+
+    hills: list[tuple[Finite, Finite, Finite, Positive]] = []
+
+
+class BuildingSpec(_Strict):
+    """A stationary obstacle: an axis-aligned box or a vertical cylinder [m]."""
+
+    kind: Literal["box", "cylinder"] = "box"
+    center: tuple[Finite, Finite]
+    base: Finite = 0.0
+    height: Positive
+    half_size: tuple[Positive, Positive] | None = None  # box half-widths (x, y)
+    radius: Positive | None = None  # cylinder
+
+    @model_validator(mode="after")
+    def _shape(self):
+        if self.kind == "box" and self.half_size is None:
+            raise ValueError("half_size: a box needs its half-widths [a, b]")
+        if self.kind == "cylinder" and self.radius is None:
+            raise ValueError("radius: a cylinder needs a radius")
+        return self
+
+    def as_row(self) -> list[float]:
+        """The (7,) row of :class:`evade.cost.CostParams` ``buildings``."""
+        if self.kind == "box":
+            a, b = self.half_size
+            return [0.0, *self.center, self.base, a, b, self.height]
+        return [1.0, *self.center, self.base, self.radius, self.radius, self.height]
+
+
 class SensorSpec(_Strict):
     profile: Literal["laser", "vision"] = "laser"
     max_range: Positive | None = None  # m, overrides the profile
@@ -138,6 +170,8 @@ class WeightsSpec(_Strict):
     proximity_gain: NonNegative | None = None
     proximity_shape: tuple[Positive, Positive, Positive] | None = None
     proximity_epsilon: Positive | None = None
+    obstacle_gain: NonNegative | None = None
+    obstacle_epsilon: Positive | None = None
 
     def overrides(self) -> dict:
         return {k: v for k, v in self.model_dump().items() if v is not None}
@@ -154,6 +188,8 @@ class Scenario(_Strict):
     hosts: list[HostSpec] = []  # further UAVs running the same algorithm (cooperating)
     coordination: CoordinationSpec = CoordinationSpec()
     bogeys: list[BogeySpec] = []
+    terrain: TerrainSpec = TerrainSpec()
+    buildings: list[BuildingSpec] = []
     sensor: SensorSpec = SensorSpec()
     planner: PlannerSpec = PlannerSpec()
     supervisor: SupervisorSpec = SupervisorSpec()

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..control import tracking_gain
 from ..cost import build_cost
 from ..course import make_course, straight_route
+from ..errors import ConfigError
 from ..frames import heading_from_compass_deg
 from ..optim.kernels import make_workspace
 from ..optim.solver import default_settings, input_scale
@@ -152,15 +153,68 @@ class SimulationResult:
         return self.to_table().to_pandas()
 
 
-def _course(host):
-    """Route (W, 3) [m] and initial course heading [rad] of one host."""
+def terrain_array(scenario: Scenario) -> np.ndarray:
+    """The scenario's hills as the (K, 4) array of :class:`evade.cost.CostParams`."""
+    return np.asarray(scenario.terrain.hills, dtype=float).reshape(-1, 4)
+
+
+def buildings_array(scenario: Scenario) -> np.ndarray:
+    """The scenario's buildings as the (M, 7) array of :class:`evade.cost.CostParams`."""
+    return np.asarray([b.as_row() for b in scenario.buildings], dtype=float).reshape(-1, 7)
+
+
+def ground_height(hills, x, y):
+    """Ground height [m] at arrays ``x``, ``y`` [m] (numpy twin of the compiled kernel)."""
+    x = np.asarray(x, dtype=float)
+    h = np.zeros_like(x)
+    for hx, hy, height, width in np.asarray(hills, dtype=float).reshape(-1, 4):
+        h += height * np.exp(-0.5 * ((x - hx) ** 2 + (np.asarray(y) - hy) ** 2) / width**2)
+    return h
+
+
+def building_clearance(buildings, positions):
+    """Distance [m] from positions (..., 3) to the nearest building (inf with none)."""
+    positions = np.asarray(positions, dtype=float)
+    best = np.full(positions.shape[:-1], np.inf)
+    for kind, cx, cy, base, a, b, height in np.asarray(buildings, dtype=float).reshape(-1, 7):
+        rx, ry, z = positions[..., 0] - cx, positions[..., 1] - cy, positions[..., 2]
+        dz = np.maximum(base - z, 0) + np.minimum(base + height - z, 0)
+        if kind == 0.0:
+            dx = np.maximum(np.abs(rx) - a, 0)
+            dy = np.maximum(np.abs(ry) - b, 0)
+            d = np.sqrt(dx**2 + dy**2 + dz**2)
+        else:
+            d = np.hypot(np.maximum(np.hypot(rx, ry) - a, 0), dz)
+        best = np.minimum(best, d)
+    return best
+
+
+def _check_bogeys_clear_terrain(scenario, starts, velocities):
+    hills = terrain_array(scenario)
+    if len(hills) == 0 or len(starts) == 0:
+        return
+    t = np.linspace(0.0, scenario.duration_s, 400)
+    for l, (p0, v) in enumerate(zip(starts, velocities, strict=True)):
+        track = p0 + t[:, None] * v
+        clearance = track[:, 2] - ground_height(hills, track[:, 0], track[:, 1])
+        if clearance.min() < 1.0:
+            raise ConfigError(f"bogeys.{l}", "its straight line runs through the terrain "
+                              f"(clearance {clearance.min():.1f} m); raise vertical_offset_m")
+
+
+def _course(host, hills=None):
+    """Route (W, 3) [m] and initial course heading [rad] of one host.
+
+    A straight leg starts ``altitude`` above the ground at its start point.
+    """
     if host.waypoints is not None:
         route = np.asarray(host.waypoints, dtype=float)
         first_leg = route[1] - route[0]
         heading = math.atan2(first_leg[1], first_leg[0])
         return route, heading
     heading = float(heading_from_compass_deg(host.course_deg))
-    start = [host.start_xy[0], host.start_xy[1], host.altitude]
+    ground = 0.0 if hills is None else float(ground_height(hills, *host.start_xy))
+    start = [host.start_xy[0], host.start_xy[1], host.altitude + ground]
     return straight_route(start, heading, host.route_length), heading
 
 
@@ -177,7 +231,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     else:
         plant = R50Plant(planning=model, substeps=scenario.plant.substeps)
     host_specs = [scenario.host, *scenario.hosts]
-    routes, headings = zip(*(_course(h) for h in host_specs), strict=True)
+    hills, buildings = terrain_array(scenario), buildings_array(scenario)
+    routes, headings = zip(*(_course(h, hills) for h in host_specs), strict=True)
     courses, x_plant0, warm = [], [], []
     for spec, route in zip(host_specs, routes, strict=True):
         direction = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
@@ -202,8 +257,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         tie_accel=sup.tie_accel, tie_offset=sup.tie_offset,
         standoff_progress=sup.standoff_progress, standoff_offset=sup.standoff_offset)
     critical = evasion.replace(proximity_gain=evasion.proximity_gain * sup.critical_gain_factor)
-    costs = ModeCosts(normal=build_cost(model, normal), evasion=build_cost(model, evasion),
-                      critical=build_cost(model, critical))
+    costs = ModeCosts(*(build_cost(model, w, hills=hills, buildings=buildings)
+                        for w in (normal, evasion, critical)))
     overrides = {"noise_std": scenario.sensor.noise_std,
                  "detection_probability": scenario.sensor.detection_probability}
     if scenario.sensor.max_range is not None:
@@ -213,6 +268,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     if scenario.sensor.noise_std > 0:
         tracker = tracker._replace(measurement_std=scenario.sensor.noise_std)
     starts, velocities = bogey_initial_states(scenario, routes[0][0], headings[0])
+    _check_bogeys_clear_terrain(scenario, starts, velocities)
     n_steps = int(round(scenario.duration_s / planner.dt))
     N = planner.horizon
     coordination = scenario.coordination
@@ -277,6 +333,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
     intruders (the other hosts, then the bogeys).
     """
     args, model = build_loop(scenario, record_plans)
+    hills, buildings = terrain_array(scenario), buildings_array(scenario)
     steps, end = fly(**args)
     rec = args["rec"]
     S = int(steps)
@@ -296,6 +353,11 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
             rec.command[h, :S], rec.mode[h, :S], rec.tie_break[h, :S], rec.solve_time[h, :S],
             rec.iterations[h, :S], wall, scenario.collision_radius, END_REASONS[int(end)],
             scenario.planner.dt)
+        metrics = replace(
+            metrics,
+            terrain_clearance_m=float(np.min(hosts_xyz[h][:, 2] - ground_height(
+                hills, hosts_xyz[h][:, 0], hosts_xyz[h][:, 1]))),
+            obstacle_clearance_m=float(np.min(building_clearance(buildings, hosts_xyz[h]))))
         planned = record_plans
         results.append(SimulationResult(
             scenario=scenario, metrics=metrics, time=rec.time[:S + 1],

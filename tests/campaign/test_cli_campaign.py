@@ -1,0 +1,125 @@
+"""``evade campaign``, ``evade sweep``, ``evade bench-campaign``: outputs and one-line errors.
+
+The commands are registered on a fresh typer app here (the main CLI registers
+them with the same :func:`evade.campaign.cli.register`).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow.parquet as pq
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from evade.campaign.cli import register
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def app():
+    app = typer.Typer(pretty_exceptions_enable=False, add_completion=False)
+    register(app)
+    return app
+
+
+def _one_line_error(result, field):
+    assert result.exit_code == 2, (result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("error: ") and field in lines[0], result.stderr
+
+
+def test_commands_are_registered(app):
+    names = {c.name or c.callback.__name__ for c in app.registered_commands}
+    assert {"campaign", "sweep", "bench-campaign"} <= names
+
+
+def test_campaign_json_files_and_figures(app, tmp_path):
+    out = tmp_path / "campaign"
+    result = runner.invoke(app, ["campaign", "--n", "3", "--seed", "5", "--out", str(out),
+                                 "--workers", "1", "--json", "--no-progress"])
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    for key in ("n", "collisions", "nmac_equipped", "nmac_unequipped", "risk_ratio",
+                "risk_ratio_ci", "encounter_steps_per_s"):
+        assert key in data
+    assert data["n"] == 3
+    assert data["nmac_threshold"]["name"] == "snmac"
+    assert "risk ratio" in result.stderr  # the table goes to stderr with --json
+    table = pq.read_table(out / "encounters.parquet")
+    assert table.num_rows == 3
+    assert json.loads((out / "aggregates.json").read_text())["n"] == 3
+    for name in ("separation_histogram", "risk_ratio", "cpa_geometry"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    # the same folder again: refused without --resume, continued with it
+    again = runner.invoke(app, ["campaign", "--n", "3", "--seed", "5", "--out", str(out),
+                                "--workers", "1", "--no-progress"])
+    _one_line_error(again, "out")
+    resumed = runner.invoke(app, ["campaign", "--n", "4", "--seed", "5", "--out", str(out),
+                                  "--workers", "1", "--resume", "--json", "--no-figures",
+                                  "--no-progress", "--nmac", "nmac"])
+    _one_line_error(resumed, "resume")  # another NMAC threshold: refused
+    resumed = runner.invoke(app, ["campaign", "--n", "4", "--seed", "5", "--out", str(out),
+                                  "--workers", "1", "--resume", "--json", "--no-figures",
+                                  "--no-progress"])
+    assert resumed.exit_code == 0, resumed.stderr
+    data = json.loads(resumed.stdout)
+    assert data["n"] == 4 and data["new_encounters"] == 1
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--nmac", "bogus"], "--nmac"),
+    (["--well-clear", "1,2,3"], "--well-clear"),
+    (["--sensor", "sonar"], "--sensor"),
+    (["--n", "0"], "--n"),
+    (["--workers", "0"], "--workers"),
+    (["--resume", "--overwrite"], "--resume"),
+    (["--scheduler", " "], "scheduler"),
+])
+def test_campaign_bad_input_is_one_line(app, tmp_path, args, field):
+    result = runner.invoke(app, ["campaign", "--out", str(tmp_path / "c"), "--no-progress",
+                                 *args])
+    _one_line_error(result, field)
+
+
+def test_sweep_rows_and_json(app, tmp_path):
+    out = tmp_path / "sweep"
+    result = runner.invoke(app, ["sweep", "head-on", "--set", "bogeys.0.speed=5,15",
+                                 "--set", "duration_s=4", "--out", str(out), "--workers", "1",
+                                 "--json", "--no-progress"])
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["runs"] == 2
+    assert [r["bogeys.0.speed"] for r in data["rows"]] == [5, 15]
+    assert all(r["status"] == "ok" for r in data["rows"])
+    assert "scenario_json" not in data["rows"][0]
+    assert pq.read_table(out / "sweep.parquet").num_rows == 2
+
+
+@pytest.mark.parametrize("args, field", [
+    (["head-on", "--set", "bogeys.3.speed=1"], "bogeys.3.speed"),
+    (["head-on", "--set", "nonsense"], "--set"),
+    (["head-on", "--set", "planner.nope=1,2"], "planner.nope"),
+    (["head-on", "--set", "bogeys.0.speed=-1"], "bogeys.0.speed"),
+    (["head-on"], "--set"),
+    (["no-such-scenario", "--set", "duration_s=1"], "scenario"),
+])
+def test_sweep_bad_input_is_one_line(app, tmp_path, args, field):
+    result = runner.invoke(app, ["sweep", *args, "--out", str(tmp_path / "s"),
+                                 "--no-progress"])
+    _one_line_error(result, field)
+
+
+def test_bench_campaign_json(app):
+    result = runner.invoke(app, ["bench-campaign", "--n", "2", "--workers", "1", "--json",
+                                 "--no-progress"])
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert set(data["cases"]) == {"equipped", "paired"}
+    assert data["encounter_steps_per_s"] > 0
+    assert data["cases"]["paired"]["steps_off"] > 0
+    assert data["cases"]["equipped"]["steps_off"] == 0
