@@ -355,6 +355,54 @@ def bench(
         console.print(table)
 
 
+@app.command()
+@_reported
+def reproduce(
+    out: Annotated[Path, typer.Option(
+        "--out", "-o", help="Output folder for the figures and the table.", file_okay=False)
+    ] = Path("out/reproduce"),
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print the table rows as JSON on stdout.")] = False,
+):
+    """Fly every built-in encounter; write the Fig. 3-7 figures and table.md / table.csv."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from .reproduce import reproduce as run_all
+
+    console = Console(stderr=True)
+    with Progress("[progress.description]{task.description}", BarColumn(),
+                  MofNCompleteColumn(), TimeRemainingColumn(), console=console) as bar:
+        task = bar.add_task("flying", total=None)
+
+        def progress(done, total, name):
+            bar.update(task, completed=done, total=total, description=f"flying {name}")
+
+        rows = run_all(out, progress=progress)
+    table = Table(title="evade reproduce", header_style="bold cyan")
+    for column in ("scenario", "min sep [m]", "collision", "max dev [m]", "rejoin [s]",
+                   "solve median / p95 [ms]"):
+        table.add_column(column)
+    for row in rows:
+        table.add_row(row["scenario"], _fmt(row["min_separation_m"]),
+                      "[bold red]YES[/]" if row["collision"] else "no",
+                      _fmt(row["max_deviation_m"]), _fmt(row["rejoin_time_s"]),
+                      f"{_fmt(row['solve_ms_median'], '', 3)} / {_fmt(row['solve_ms_p95'], '', 3)}")
+    console.print(table)
+    console.print(f"[dim]wrote figures, table.md and table.csv to[/] {out}/")
+    if as_json:
+        sys.stdout.write(_dumps(rows) + "\n")
+
+
+def _register_extensions() -> None:
+    """Commands of the campaign subpackage (sweeps, campaigns; Dask imported on use)."""
+    from .campaign.cli import register
+
+    register(app)
+
+
+_register_extensions()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``evade`` script; exits with the command's status.
 

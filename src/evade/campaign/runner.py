@@ -25,12 +25,13 @@ Where it runs
   installed. The rows are identical to a local run's (the timing columns
   aside, :data:`~evade.campaign.daa_metrics.TIMING_METRICS`).
 
-Each worker process caches the eq. (7) tracking gain per trim (see
-:func:`prepare_process`): designing it costs ~0.17 s, longer than flying an
+Campaign processes cache the eq. (7) tracking gain per trim (see
+:func:`prepare_process`): designing it costs 0.15-2 s, longer than flying an
 encounter, and the distribution samples cruise speed and altitude on a grid so
-that each gain is designed once per worker. The cached gain is the very array
-the design returns, so results are the same as uncached runs (a test re-flies
-a row with plain :func:`~evade.sim.simulator.simulate`).
+that each gain is designed once (per machine and code version: the cache is
+also on disk, ``~/.cache/evade/gains``). The cached gain is the very array the
+design returns, so results are the same as uncached runs (a test re-flies a
+row with plain :func:`~evade.sim.simulator.simulate`).
 
 Storage, interrupts, resume
 ---------------------------
@@ -61,6 +62,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import hashlib
 import json
 import math
 import multiprocessing
@@ -111,6 +113,50 @@ _ARROW_TYPES = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(),
 
 _GAIN_CACHE: dict[bytes, np.ndarray] = {}
 _PREPARED = False
+_GAIN_DIR: list = []  # [Path | None] once resolved
+
+GAIN_CACHE_ENV = "EVADE_GAIN_CACHE_DIR"
+"""Folder of the on-disk tracking-gain cache (default ``~/.cache/evade/gains``);
+``off`` disables it. Entries live under a hash of the package source, like the
+numba cache, so any code change starts a fresh cache."""
+
+
+def _gain_directory() -> Path | None:
+    if not _GAIN_DIR:
+        setting = os.environ.get(GAIN_CACHE_ENV)
+        if setting is not None and setting.strip().lower() in ("", "0", "off", "none"):
+            _GAIN_DIR.append(None)
+        else:
+            from .._jit import _source_hash
+
+            root = Path(setting) if setting else Path(
+                os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "evade" / "gains"
+            _GAIN_DIR.append(root / _source_hash())
+    return _GAIN_DIR[0]
+
+
+def _load_gain(name: str) -> np.ndarray | None:
+    folder = _gain_directory()
+    if folder is None:
+        return None
+    try:
+        return np.load(folder / name, allow_pickle=False)
+    except (OSError, ValueError):
+        return None
+
+
+def _store_gain(name: str, gain: np.ndarray) -> None:
+    folder = _gain_directory()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        temporary = folder / f".{name}.{uuid.uuid4().hex[:8]}.tmp"
+        with open(temporary, "wb") as handle:
+            np.save(handle, gain, allow_pickle=False)
+        os.replace(temporary, folder / name)
+    except OSError:
+        pass
 
 
 def _cached_tracking_gain(original):
@@ -122,7 +168,11 @@ def _cached_tracking_gain(original):
             return original(plant, *args, **kwargs)
         gain = _GAIN_CACHE.get(key)
         if gain is None:
-            gain = original(plant, *args, **kwargs)
+            name = hashlib.sha256(key).hexdigest()[:32] + ".npy"
+            gain = _load_gain(name)
+            if gain is None:
+                gain = original(plant, *args, **kwargs)
+                _store_gain(name, gain)
             _GAIN_CACHE[key] = gain
         return gain.copy()
 
@@ -134,12 +184,14 @@ def _cached_tracking_gain(original):
 def prepare_process(warm: bool = False) -> None:
     """Set up the current process to fly campaign encounters (idempotent).
 
-    Installs a per-process cache of the tracking-gain design
-    (``evade.control.tracking_gain`` as used by ``evade.sim.simulator``): the
-    key is the exact plant (pickled, with its parameters) and trim arguments,
-    the value the array the design returned, so a cached run is bit-identical
-    to an uncached one. ``warm=True`` also flies a 1 s encounter, which
-    compiles the numba kernels or loads them from the disk cache.
+    Installs a cache of the tracking-gain design (``evade.control.tracking_gain``
+    as used by ``evade.sim.simulator``): the key is the exact plant (pickled,
+    with its parameters) and trim arguments, the value the array the design
+    returned, so a cached run is bit-identical to an uncached one. The cache is
+    kept in memory and on disk (:data:`GAIN_CACHE_ENV`), so each gain is
+    designed once per machine and code version, not once per worker and
+    campaign. ``warm=True`` also flies a 1 s encounter, which compiles the
+    numba kernels or loads them from the disk cache.
     """
     global _PREPARED
     if not _PREPARED:
