@@ -63,7 +63,16 @@ def _draw_column(axes, result, label):
                      lw=1.2, alpha=0.8)
         k = int(np.argmin(first.separation.min(axis=1))) if first.separation.size else 0
         top.plot(*first.host_position[k, :2], "*", color="k", ms=8)
-        top.set_aspect("equal", adjustable="datalim")
+        # frame the hosts' tracks and the intruders while they are near (not their whole flight)
+        points = [h.host_position[:, :2] for h in hosts]
+        if first.separation.size:
+            near = first.separation < 80.0
+            points.append(first.bogey_position[:, :, :2][near])
+        points = np.concatenate(points)
+        low, high = points.min(axis=0) - 12.0, points.max(axis=0) + 12.0
+        top.set_xlim(low[0], high[0])
+        top.set_ylim(low[1], high[1])
+        top.set_aspect("equal", adjustable="box")
         top.set_title(label, fontsize=10)
         top.set_xlabel("x east [m]")
         top.set_ylabel("y north [m]")
