@@ -40,6 +40,29 @@ def _track(ax, xy, colors, width=2.0):
     ax.add_collection(LineCollection(segments, colors=colors[:len(segments)], linewidths=width))
 
 
+def _draw_environment(ax, scenario, low, high):
+    """Ground-height contours and building footprints of the scenario."""
+    from matplotlib.patches import Circle, Rectangle
+
+    if scenario.terrain.hills:
+        from ..sim.simulator import ground_height
+
+        gx, gy = np.meshgrid(np.linspace(low[0], high[0], 160), np.linspace(low[1], high[1], 120))
+        ground = ground_height(np.asarray(scenario.terrain.hills), gx, gy)
+        contours = ax.contour(gx, gy, ground, levels=[2, 5, 8, 11, 14], colors="#8c6d31",
+                              linewidths=0.7, alpha=0.8)
+        ax.clabel(contours, fontsize=7, fmt="%g m")
+    for building in scenario.buildings:
+        cx, cy = building.center
+        if building.kind == "box":
+            a, b = building.half_size
+            patch = Rectangle((cx - a, cy - b), 2 * a, 2 * b)
+        else:
+            patch = Circle((cx, cy), building.radius)
+        patch.set(facecolor="0.55", edgecolor="0.2", alpha=0.7, zorder=3)
+        ax.add_patch(patch)
+
+
 def _draw_column(axes, result, label):
     import matplotlib as mpl
 
@@ -72,6 +95,7 @@ def _draw_column(axes, result, label):
         low, high = points.min(axis=0) - 12.0, points.max(axis=0) + 12.0
         top.set_xlim(low[0], high[0])
         top.set_ylim(low[1], high[1])
+        _draw_environment(top, first.scenario, low, high)
         top.set_aspect("equal", adjustable="box")
         top.set_title(label, fontsize=10)
         top.set_xlabel("x east [m]")
