@@ -194,11 +194,29 @@ def run(
     plans: Annotated[bool, typer.Option(
         "--plans/--no-plans", help="Record the MPC's planned trajectories (drawn faintly).")
     ] = True,
+    encounter: Annotated[int | None, typer.Option(
+        "--encounter", help="With a campaign's .parquet results: re-fly the encounter with "
+        "this seed.", show_default=False)] = None,
+    avoidance: Annotated[bool, typer.Option(
+        "--avoidance/--no-avoidance", help="With --encounter: the equipped run, or the "
+        "unequipped baseline.")] = True,
 ):
-    """Fly one encounter; write encounter.png, timeseries.parquet and metrics.json."""
+    """Fly one encounter; write encounter.png, timeseries.parquet and metrics.json.
+
+    SCENARIO may also be a campaign's results (.parquet or its folder) with
+    --encounter SEED, which re-flies that encounter alone, with the identical result.
+    """
     from .sim import simulate
 
-    spec = _resolve_scenario(scenario)
+    if encounter is not None:
+        from .campaign.runner import scenario_for_encounter
+
+        spec = scenario_for_encounter(scenario, encounter, avoidance=avoidance)
+    elif scenario.endswith(".parquet"):
+        raise CliError("--encounter: a campaign results file needs --encounter SEED",
+                       EXIT_BAD_INPUT)
+    else:
+        spec = _resolve_scenario(scenario)
     if seed is not None:
         spec = spec.with_changes(seed=seed)
     folder = out if out is not None else Path("out") / _safe_name(spec.name)
