@@ -27,7 +27,7 @@ def test_dask_campaign_equals_the_local_campaign(tmp_path):
     local = run_campaign(SHORT, N, SEED, out_path=tmp_path / "local" / RESULTS_NAME,
                          workers=2, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         remote = run_campaign(SHORT, N, SEED, out_path=tmp_path / "dask" / RESULTS_NAME,
                               scheduler=cluster.scheduler_address, progress=False)
     assert remote.aggregates["backend"] == "dask"

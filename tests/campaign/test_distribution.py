@@ -86,6 +86,7 @@ def test_ranges_are_covered(sample):
     assert (h > 0).any() and (h < 0).any() and (v > 0).any() and (v < 0).any()
     for s, b in bogeys:
         assert s.host.altitude + b.vertical_offset_m >= DEFAULT.min_bogey_altitude - 1e-12
+        assert b.start_range_m >= DEFAULT.min_start_range
     # concentrated near 0: most unequipped encounters inside the sNMAC cylinder
     near = (np.abs(h) < 15.24) & (np.abs(v) < 4.572)
     assert near.mean() > 0.5

@@ -30,7 +30,13 @@ duration                          latest t_cpa + 15 s (time to rejoin the course
 ================================  ==========================================================
 
 Truncations are done by redrawing (rejection), so the kept values keep the
-Laplace shape inside the bounds.
+Laplace shape inside the bounds. A bogey whose start range (below) would be
+under ``min_start_range`` = 20 m (twice sigma_a) is redrawn whole (speed,
+angle, offsets, t_cpa): with a closing speed near 0 (a bogey overtaking at
+almost the host's own velocity) the fixed t_cpa window would otherwise start
+the encounter with the bogey already beside the host, even inside the
+collision radius. It removes closing speeds below about 20 m / t_cpa
+(1-2.5 m/s).
 
 Derived quantities
 ------------------
@@ -38,10 +44,10 @@ Derived quantities
   approach happens exactly at its t_cpa: the along-track distance (along the
   relative velocity) is ``closing_speed * t_cpa`` and ``start_range =
   hypot(closing * t_cpa, h, v)``. The along-track distance is at least 1 cm
-  (the scenario requires start range > miss distance); that floor only acts
-  when the bogey almost matches the host's velocity (closing speed below
-  ~1 mm/s), and then the bogey starts at its closest point. The closing speed
-  is ``|v_bogey - v_host|`` of the unavoided geometry.
+  (the scenario requires start range > miss distance; with
+  ``min_start_range = 0`` that floor acts when the bogey almost matches the
+  host's velocity). The closing speed is ``|v_bogey - v_host|`` of the
+  unavoided geometry.
 * ``host.route_length`` = cruise * duration + 100 m, so the run never ends
   at the end of the leg.
 * ``planner.time_budget_ms = 0``: the solver's wall-clock budget is switched
@@ -132,6 +138,8 @@ class EncounterDistribution(BaseModel):
     """no closest approach earlier than this [s]."""
     after_cpa: _PositiveFloat = 15.0
     """flown after the latest closest approach [s]."""
+    min_start_range: _NonNegativeFloat = 20.0
+    """a bogey that would start nearer than this [m] is redrawn (module doc)."""
     sensor: Literal["laser", "vision"] = "laser"
     """sensor profile of the host (50 m laser, 100 m vision)."""
     horizon: Annotated[int, Field(ge=2, le=1000)] = 100
@@ -217,21 +225,24 @@ def sample_encounter(distribution: EncounterDistribution | None = None, seed: in
     bogeys, t_cpas = [], []
     v_low = max(-d.vertical_offset_max, d.min_bogey_altitude - altitude)
     for j in range(count):
-        speed = float(rng.uniform(*d.bogey_speed))
-        lo, hi = d.incident_angle_deg
-        angle = float(rng.uniform(lo, hi)) if hi > lo else float(lo)
-        offset = _truncated_laplace(rng, d.horizontal_offset_scale,
-                                    -d.horizontal_offset_max, d.horizontal_offset_max)
-        vertical = _truncated_laplace(rng, d.vertical_offset_scale, v_low,
-                                      d.vertical_offset_max)
-        if j == 0:
-            t_cpa = float(rng.uniform(*d.t_cpa))
-        else:
-            t_cpa = t_cpas[0] + float(rng.uniform(-d.t_cpa_spread, d.t_cpa_spread))
-        t_cpa = max(t_cpa, d.t_cpa_min)
-        closing = closing_speed(cruise, speed, angle)
-        miss = math.hypot(offset, vertical)
-        start_range = math.hypot(max(closing * t_cpa, MIN_ALONG_TRACK_M), miss)
+        for _ in range(MAX_REDRAWS):
+            speed = float(rng.uniform(*d.bogey_speed))
+            lo, hi = d.incident_angle_deg
+            angle = float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+            offset = _truncated_laplace(rng, d.horizontal_offset_scale,
+                                        -d.horizontal_offset_max, d.horizontal_offset_max)
+            vertical = _truncated_laplace(rng, d.vertical_offset_scale, v_low,
+                                          d.vertical_offset_max)
+            if j == 0:
+                t_cpa = float(rng.uniform(*d.t_cpa))
+            else:
+                t_cpa = t_cpas[0] + float(rng.uniform(-d.t_cpa_spread, d.t_cpa_spread))
+            t_cpa = max(t_cpa, d.t_cpa_min)
+            closing = closing_speed(cruise, speed, angle)
+            miss = math.hypot(offset, vertical)
+            start_range = math.hypot(max(closing * t_cpa, MIN_ALONG_TRACK_M), miss)
+            if start_range >= d.min_start_range:
+                break
         t_cpas.append(t_cpa)
         bogeys.append({"speed": speed, "incident_angle_deg": angle, "offset_m": offset,
                        "vertical_offset_m": vertical, "start_range_m": start_range})

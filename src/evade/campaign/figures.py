@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle, Wedge
+from matplotlib.patches import Arc, Rectangle
 
 from .aggregate import aggregate_by
 from .daa_metrics import THRESHOLDS, parse_threshold
@@ -187,14 +187,16 @@ def cpa_scatter(table, *, nmac="snmac", collision_radius: float = 5.0) -> Figure
         ax.add_patch(Rectangle((0, 0), threshold.horizontal_m, threshold.vertical_m,
                                fill=False, edgecolor=OUTCOME_COLOURS["NMAC"], linestyle="--",
                                label=f"{threshold.name} cylinder"))
-        ax.add_patch(Wedge((0, 0), collision_radius, 0, 90, fill=False,
-                           edgecolor=OUTCOME_COLOURS["collision"], linestyle="--",
-                           label=f"collision {collision_radius:g} m"))
+        ax.add_patch(Arc((0, 0), 2 * collision_radius, 2 * collision_radius, theta1=0,
+                         theta2=90, edgecolor=OUTCOME_COLOURS["collision"], linestyle="--",
+                         label=f"collision {collision_radius:g} m"))
         ax.set_title(f"{title}: geometry at the closest approach")
         ax.set_xlabel("horizontal separation at min 3-D separation [m]")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     axes[0].set_ylabel("vertical separation [m]")
+    fig.suptitle("points: geometry at the minimum 3-D separation; colour: outcome over the "
+                 "whole run (an NMAC can happen at another instant)", fontsize=9)
     axes[0].set_xlim(0, limit_h)
     axes[0].set_ylim(0, limit_v)
     return fig

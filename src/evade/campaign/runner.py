@@ -657,7 +657,7 @@ class ResultStore:
         self.key = key
         self.flush_rows = max(1, int(flush_rows))
         self.flush_seconds = float(flush_seconds)
-        self.session = f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:8]}"
+        self.session = uuid.uuid4().hex[:8]
         self.pending: list[dict] = []
         self.count = 0
         self.last_flush = time.monotonic()
@@ -688,7 +688,8 @@ class ResultStore:
             return
         table = pa.Table.from_pylist(self.pending, schema=self.schema)
         self.parts.mkdir(parents=True, exist_ok=True)
-        name = self.parts / f"part-{self.session}-{self.count:06d}.parquet"
+        # named by the flush time, so that sorting the names gives the write order
+        name = self.parts / f"part-{time.time_ns():020d}-{self.session}-{self.count:06d}.parquet"
         _write_atomic(table, name)
         self.count += 1
         self.pending = []
