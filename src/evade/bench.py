@@ -32,8 +32,8 @@ def _problem_at(result, k, costs, model):
     scenario = result.scenario
     N = scenario.planner.horizon
     course = make_course(model, result.route, scenario.host.cruise_speed)
-    x_ref, u_ref = reference_along(course, model, result.host_position[k],
-                                   scenario.planner.dt, N)
+    _, u_ref = reference_along(course, model, result.host_position[k], scenario.planner.dt, N)
+    x_ref = result.plan_reference[k]  # as the loop used it (the stand-off rule may move it)
     if result.mode[k] == MODE_EVASION:
         cost = costs.critical if result.critical[k] else costs.evasion
     else:

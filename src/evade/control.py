@@ -286,3 +286,66 @@ def apply_tracking_law(planning_params, u_plan, y_plan, y_measured, K, heading_i
         for i in range(m):
             out[i] += K[i, j] * e
     model_project(planning_params, out)
+
+
+# --- the gain design is costly (0.15-2 s): cache it per plant and trim -----------------
+
+GAIN_CACHE_ENV = "EVADE_GAIN_CACHE_DIR"
+"""Folder of the on-disk gain cache (default ``~/.cache/evade/gains``); ``off``
+disables it. Entries live under a hash of the package source, like the numba
+cache, so any code change starts a fresh cache."""
+
+_GAINS: dict[str, np.ndarray] = {}
+
+
+def _gain_folder():
+    import os
+    from pathlib import Path
+
+    from ._jit import _source_hash
+
+    setting = os.environ.get(GAIN_CACHE_ENV)
+    if setting is not None and setting.strip().lower() in ("", "0", "off", "none"):
+        return None
+    root = Path(setting) if setting else Path(
+        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "evade" / "gains"
+    return root / _source_hash()
+
+
+def cached_tracking_gain(plant, velocity, position) -> np.ndarray:
+    """:func:`tracking_gain` with default weights, memoised in memory and on disk.
+
+    The key is the plant's class and parameter record and the trim ``velocity``
+    (3,) [m/s] and ``position`` (3,) [m]; the value is the very array the
+    design returns, so a cached run is identical to an uncached one.
+    """
+    import hashlib
+    import os
+    import uuid
+
+    key = repr((type(plant).__module__, type(plant).__qualname__, plant.params,
+                tuple(float(v) for v in velocity), tuple(float(p) for p in position)))
+    gain = _GAINS.get(key)
+    if gain is not None:
+        return gain.copy()
+    folder = _gain_folder()
+    name = hashlib.sha256(key.encode()).hexdigest()[:32] + ".npy"
+    if folder is not None:
+        try:
+            gain = np.load(folder / name, allow_pickle=False)
+        except (OSError, ValueError):
+            gain = None
+    if gain is None:
+        gain = tracking_gain(plant, velocity=velocity, position=position)
+        if folder is not None:
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                temporary = folder / f".{name}.{uuid.uuid4().hex[:8]}.tmp"
+                with open(temporary, "wb") as handle:
+                    np.save(handle, gain, allow_pickle=False)
+                os.replace(temporary, folder / name)
+            except OSError:
+                pass
+    _GAINS[key] = gain
+    return gain.copy()
+

@@ -60,6 +60,9 @@ Derived quantities
   takes well under 1 ms, so the budget does not bind in practice anyway.)
 * ``seed`` of the scenario (sensor noise and detection draws) is the
   encounter seed.
+* ``stop_at_collision = False``: a run flies on through a collision, so the
+  minimum separation of an unequipped encounter is its true closest approach
+  (not the first instant below 5 m) and NMACs are judged on the whole flight.
 
 Why a grid for cruise speed and altitude: the tracking law of eq. (7) is
 designed per trim (cruise velocity and position) by an output-feedback LQR
@@ -253,6 +256,7 @@ def sample_encounter(distribution: EncounterDistribution | None = None, seed: in
         "description": f"campaign encounter, seed {seed}, {count} bogey(s), {d.sensor}",
         "duration_s": duration,
         "seed": seed,
+        "stop_at_collision": False,  # fly on, so an unavoided encounter's true CPA is measured
         "host": {"cruise_speed": cruise, "altitude": altitude, "course_deg": 90.0,
                  "route_length": round(cruise * duration + ROUTE_MARGIN_M, 1)},
         "bogeys": bogeys,

@@ -25,13 +25,11 @@ Where it runs
   installed. The rows are identical to a local run's (the timing columns
   aside, :data:`~evade.campaign.daa_metrics.TIMING_METRICS`).
 
-Campaign processes cache the eq. (7) tracking gain per trim (see
-:func:`prepare_process`): designing it costs 0.15-2 s, longer than flying an
-encounter, and the distribution samples cruise speed and altitude on a grid so
-that each gain is designed once (per machine and code version: the cache is
-also on disk, ``~/.cache/evade/gains``). The cached gain is the very array the
-design returns, so results are the same as uncached runs (a test re-flies a
-row with plain :func:`~evade.sim.simulator.simulate`).
+The eq. (7) tracking gain is designed once per trim and cached
+(:func:`evade.control.cached_tracking_gain`, in memory and on disk): designing
+it costs 0.15-2 s, longer than flying an encounter, and the distribution
+samples cruise speed and altitude on a grid so that each gain is designed once
+per machine and code version.
 
 Storage, interrupts, resume
 ---------------------------
@@ -62,12 +60,10 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import hashlib
 import json
 import math
 import multiprocessing
 import os
-import pickle
 import signal
 import sys
 import time
@@ -111,95 +107,14 @@ _ARROW_TYPES = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(),
 # worker processes
 
 
-_GAIN_CACHE: dict[bytes, np.ndarray] = {}
-_PREPARED = False
-_GAIN_DIR: list = []  # [Path | None] once resolved
-
-GAIN_CACHE_ENV = "EVADE_GAIN_CACHE_DIR"
-"""Folder of the on-disk tracking-gain cache (default ``~/.cache/evade/gains``);
-``off`` disables it. Entries live under a hash of the package source, like the
-numba cache, so any code change starts a fresh cache."""
-
-
-def _gain_directory() -> Path | None:
-    if not _GAIN_DIR:
-        setting = os.environ.get(GAIN_CACHE_ENV)
-        if setting is not None and setting.strip().lower() in ("", "0", "off", "none"):
-            _GAIN_DIR.append(None)
-        else:
-            from .._jit import _source_hash
-
-            root = Path(setting) if setting else Path(
-                os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "evade" / "gains"
-            _GAIN_DIR.append(root / _source_hash())
-    return _GAIN_DIR[0]
-
-
-def _load_gain(name: str) -> np.ndarray | None:
-    folder = _gain_directory()
-    if folder is None:
-        return None
-    try:
-        return np.load(folder / name, allow_pickle=False)
-    except (OSError, ValueError):
-        return None
-
-
-def _store_gain(name: str, gain: np.ndarray) -> None:
-    folder = _gain_directory()
-    if folder is None:
-        return
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        temporary = folder / f".{name}.{uuid.uuid4().hex[:8]}.tmp"
-        with open(temporary, "wb") as handle:
-            np.save(handle, gain, allow_pickle=False)
-        os.replace(temporary, folder / name)
-    except OSError:
-        pass
-
-
-def _cached_tracking_gain(original):
-    def tracking_gain(plant, *args, **kwargs):
-        try:
-            key = pickle.dumps((type(plant).__module__, type(plant).__qualname__, plant,
-                                args, sorted(kwargs.items())), protocol=4)
-        except Exception:  # unpicklable argument: no caching
-            return original(plant, *args, **kwargs)
-        gain = _GAIN_CACHE.get(key)
-        if gain is None:
-            name = hashlib.sha256(key).hexdigest()[:32] + ".npy"
-            gain = _load_gain(name)
-            if gain is None:
-                gain = original(plant, *args, **kwargs)
-                _store_gain(name, gain)
-            _GAIN_CACHE[key] = gain
-        return gain.copy()
-
-    tracking_gain.__wrapped__ = original
-    tracking_gain._evade_campaign_cache = True
-    return tracking_gain
-
-
 def prepare_process(warm: bool = False) -> None:
     """Set up the current process to fly campaign encounters (idempotent).
 
-    Installs a cache of the tracking-gain design (``evade.control.tracking_gain``
-    as used by ``evade.sim.simulator``): the key is the exact plant (pickled,
-    with its parameters) and trim arguments, the value the array the design
-    returned, so a cached run is bit-identical to an uncached one. The cache is
-    kept in memory and on disk (:data:`GAIN_CACHE_ENV`), so each gain is
-    designed once per machine and code version, not once per worker and
-    campaign. ``warm=True`` also flies a 1 s encounter, which compiles the
-    numba kernels or loads them from the disk cache.
+    The tracking-gain design is cached by :func:`evade.control.cached_tracking_gain`
+    (in memory and on disk), so each worker designs each gain at most once.
+    ``warm=True`` flies a 1 s encounter, which compiles the numba kernels or
+    loads them from the disk cache.
     """
-    global _PREPARED
-    if not _PREPARED:
-        from ..sim import simulator
-
-        if not getattr(simulator.tracking_gain, "_evade_campaign_cache", False):
-            simulator.tracking_gain = _cached_tracking_gain(simulator.tracking_gain)
-        _PREPARED = True
     if warm:
         warm_up()
 
@@ -295,31 +210,10 @@ def _error_result(message: str) -> dict:
     return {"status": "error", "error": message}
 
 
-@contextlib.contextmanager
-def _gain_cache_here():
-    """The gain cache of :func:`prepare_process` in this process, removed afterwards."""
-    global _PREPARED
-    from ..sim import simulator
-
-    original = simulator.tracking_gain
-    install = not getattr(original, "_evade_campaign_cache", False)
-    was_prepared = _PREPARED
-    if install:
-        simulator.tracking_gain = _cached_tracking_gain(original)
-    _PREPARED = True
-    try:
-        yield
-    finally:
-        if install:
-            simulator.tracking_gain = original
-        _PREPARED = was_prepared
-
-
 def _run_in_process(jobs, deliver, tick):
-    with _gain_cache_here():
-        for job in jobs:
-            deliver(job, fly_task(job.task))
-            tick()
+    for job in jobs:
+        deliver(job, fly_task(job.task))
+        tick()
 
 
 def _terminate(pool) -> None:

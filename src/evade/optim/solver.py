@@ -31,11 +31,11 @@ def default_settings(**changes) -> SolverSettings:
     """Solver settings with documented defaults, overridden by ``changes``.
 
     Defaults: at most 60 iterations, tolerance 1e-3 on the scaled projected
-    gradient or 1e-6 on the predicted relative decrease of the next spectral
+    gradient or 1e-5 on the predicted relative decrease of the next spectral
     step (|g^T d| / |V|), a 10 ms wall-clock budget (a quarter of the 40 ms control period),
     Armijo constant 1e-4, non-monotone memory 8, spectral step in [1e-8, 1e3].
     """
-    values = dict(max_iterations=60, tolerance=1e-3, cost_tolerance=1e-6, time_budget=0.010,
+    values = dict(max_iterations=60, tolerance=1e-3, cost_tolerance=1e-5, time_budget=0.010,
                   armijo=1e-4, memory=8, step_min=1e-8, step_max=1e3)
     unknown = set(changes) - set(values)
     if unknown:

@@ -55,6 +55,7 @@ class LoopSettings(NamedTuple):
     seed: int  # seed of the sensor noise, detection and link-loss draws
     stop_at_destination: bool
     avoidance: bool  # False: the supervisor never leaves NORMAL (the unequipped baseline)
+    stop_at_collision: bool  # end the run at the first collision (else fly on, flagged)
     centralized: bool  # one ground station plans for every host
     latency_steps: int  # periods a plan takes to reach its vehicle (centralized)
     loss_probability: float  # probability that a plan message is lost (centralized)
@@ -113,6 +114,7 @@ class Recorder(NamedTuple):
     plans: np.ndarray  # (H, S or 0, N+1, 3) planned positions, when recorded
     plan_inputs: np.ndarray  # (H, S or 0, N, m) planned inputs u*, when recorded
     plan_start: np.ndarray  # (H, S or 0, n) initial state x0 of each plan, when recorded
+    plan_reference: np.ndarray  # (H, S or 0, N+1, n) x_ref each plan tracked, when recorded
     predicted: np.ndarray  # (H, S or 0, I, N+1, 3) intruder predictions used, when recorded
 
 
@@ -332,6 +334,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
                         rec.plans[h, k, i, a] = work.X[i, pi[a]]
                 rec.plan_inputs[h, k] = Uh
                 rec.plan_start[h, k] = x0
+                rec.plan_reference[h, k] = x_ref
                 rec.predicted[h, k] = predicted
             shift_inputs(Uh)
         # every aircraft moves on together
@@ -356,7 +359,8 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
                     collided = True
         if collided:
             end_reason = END_COLLISION
-            break
+            if settings.stop_at_collision:
+                break
         if settings.stop_at_destination:
             arrived = True
             for h in range(H):

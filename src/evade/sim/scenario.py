@@ -124,7 +124,7 @@ class PlannerSpec(_Strict):
     plan_from: Literal["plan", "measured"] = "plan"
     max_iterations: Annotated[int, Field(ge=0, le=100000)] = 60
     tolerance: Positive = 1e-3
-    cost_tolerance: NonNegative = 1e-6
+    cost_tolerance: NonNegative = 1e-5
     time_budget_ms: NonNegative = 10.0
     horizontal_only: bool = False  # evade in the horizontal plane only (the flight test)
 
@@ -184,6 +184,7 @@ class Scenario(_Strict):
     collision_radius: Positive = 5.0  # m
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     avoidance: bool = True  # False: fly the course without evading (unequipped baseline)
+    stop_at_collision: bool = True  # False: fly on through a collision (campaign statistics)
     host: HostSpec = HostSpec()
     hosts: list[HostSpec] = []  # further UAVs running the same algorithm (cooperating)
     coordination: CoordinationSpec = CoordinationSpec()

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control import tracking_gain
+from ..control import cached_tracking_gain
 from ..cost import build_cost
 from ..course import make_course, straight_route
 from ..errors import ConfigError
@@ -107,6 +107,7 @@ class SimulationResult:
     plans: np.ndarray | None = None
     plan_inputs: np.ndarray | None = None  # (S, N, m) u* of each plan, when recorded
     plan_start: np.ndarray | None = None  # (S, n) x0 of each plan, when recorded
+    plan_reference: np.ndarray | None = None  # (S, N+1, n) x_ref of each plan, when recorded
     predicted: np.ndarray | None = None  # (S, B, N+1, 3) bogey predictions, when recorded
     plan_received: np.ndarray | None = None  # (S,) a plan reached the vehicle (centralized)
     hosts: list = field(default_factory=list, repr=False)  # every host's result (fleets)
@@ -243,7 +244,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     first = host_specs[0]
     start_velocity = first.cruise_speed * (routes[0][1] - routes[0][0]) / np.linalg.norm(
         routes[0][1] - routes[0][0])
-    gain = tracking_gain(plant, velocity=start_velocity, position=routes[0][0])
+    gain = cached_tracking_gain(plant, start_velocity, routes[0][0])
     radius = planner.proximity_radius if planner.proximity == "within" else 0.0
     normal = NORMAL_WEIGHTS.replace(proximity_radius=radius,
                                     **scenario.normal_weights.overrides())
@@ -278,6 +279,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         plan_from_plan=planner.plan_from == "plan", reset_distance=2.0,
         collision_radius=float(scenario.collision_radius), seed=int(scenario.seed),
         stop_at_destination=True, avoidance=bool(scenario.avoidance),
+        stop_at_collision=bool(scenario.stop_at_collision),
         centralized=coordination.mode == "centralized",
         latency_steps=int(round(coordination.latency_s / planner.dt)),
         loss_probability=float(coordination.loss_probability))
@@ -311,7 +313,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         solve_time=np.zeros((H, S)), plan_received=np.zeros((H, S), dtype=np.bool_),
         step_time=np.zeros(S),
         plans=np.zeros((H, P, N + 1, 3)), plan_inputs=np.zeros((H, P, N, m)),
-        plan_start=np.zeros((H, P, n)), predicted=np.zeros((H, P, I, N + 1, 3)),
+        plan_start=np.zeros((H, P, n)), plan_reference=np.zeros((H, P, N + 1, n)),
+        predicted=np.zeros((H, P, I, N + 1, 3)),
     )
     scale = input_scale(model)
     return dict(
@@ -374,6 +377,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
             plans=rec.plans[h, :S] if planned else None,
             plan_inputs=rec.plan_inputs[h, :S] if planned else None,
             plan_start=rec.plan_start[h, :S] if planned else None,
+            plan_reference=rec.plan_reference[h, :S] if planned else None,
             predicted=rec.predicted[h, :S] if planned else None,
             plan_received=rec.plan_received[h, :S],
         ))
