@@ -268,3 +268,19 @@ def test_run_sweep_one_row_per_run(tmp_path):
     assert one["planner"]["time_budget_ms"] == 0.0
     assert one["sensor"]["profile"] == "vision"
     assert np.isfinite(frame.attrs["throughput"]["wall_s"])
+
+
+def test_evade_run_reflies_an_encounter_from_the_results_file(campaign, tmp_path):
+    """`evade run RESULTS.parquet --encounter SEED` gives the row's metrics exactly."""
+    from typer.testing import CliRunner
+
+    from evade.cli import app
+
+    row = campaign.table[campaign.table["status"] == "ok"].iloc[0]
+    result = CliRunner().invoke(app, ["run", str(campaign.path), "--encounter",
+                                      str(int(row["seed"])), "--json", "--no-figure",
+                                      "--no-plans", "--out", str(tmp_path / "refly")])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    assert report["min_separation_m"] == row["min_separation_m_on"]
+    assert report["time_of_min_separation_s"] == row["time_of_min_separation_s_on"]
