@@ -19,7 +19,7 @@ DT = 0.04
 
 def run_modes(separations, **changes):
     params = default_supervisor_params(**changes)
-    state = np.zeros(3)
+    state = np.zeros(4)
     modes, critical = [], []
     for d in separations:
         supervise(params, state, float(d), DT)
@@ -54,9 +54,15 @@ def test_release_needs_margin_and_hold_time():
 
 
 def test_critical_flag_below_sigma_a_with_its_own_hysteresis():
-    modes, critical = run_modes([40.0, 9.0, 11.0, 12.5, 14.0, 20.0])
-    assert list(critical) == [False, True, True, True, False, False]
+    params = default_supervisor_params()
+    hold = int(np.ceil(params.release_hold / DT))
+    modes, critical = run_modes([40.0, 9.0, 11.0, 12.5] + [14.0] * hold + [20.0])
+    assert list(critical[:4]) == [False, True, True, True]
+    assert critical[3 + hold - 1] and not critical[3 + hold]  # released after the hold
     assert all(modes[1:] == MODE_EVASION)
+    # a separation alternating across sigma_a + margin never releases the flag
+    _, critical = run_modes([40.0, 9.0] + [14.0, 12.0] * 60)
+    assert critical[1:].all()
 
 
 def test_predicted_separation_finds_closest_pair():

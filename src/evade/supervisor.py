@@ -7,7 +7,8 @@ gain when the predicted separation falls below sigma_a < sigma_c.
 
 Hysteresis: EVASION is left only after the predicted separation has stayed
 above ``sigma_c + release_margin`` for ``release_hold`` seconds; the critical
-flag clears above ``sigma_a + critical_release_margin``. On leaving, the course
+flag clears only after it has stayed above ``sigma_a + critical_release_margin``
+for ``release_hold`` seconds too. On leaving, the course
 reference (always on) brings the vehicle back to its route.
 
 Tie-break (right-of-way rule): while in EVASION, if the predicted closest
@@ -115,10 +116,11 @@ def predicted_separation(plan, position_index, obstacles, valid):
 def supervise(params, state, separation, dt):
     """Advance the mode machine one control period.
 
-    ``state`` (3,) float array, updated in place: ``[mode, critical, clear_time]``,
-    where ``clear_time`` [s] is how long the separation has stayed above the
-    release threshold. ``separation`` [m] is the predicted minimum separation.
-    Returns ``True`` when EVASION was entered at this step.
+    ``state`` (4,) float array, updated in place: ``[mode, critical, clear_time,
+    critical_clear_time]``; the clear times [s] are how long the separation has
+    stayed above the release threshold of EVASION and of the critical flag.
+    ``separation`` [m] is the predicted minimum separation. Returns ``True``
+    when EVASION was entered at this step.
     """
     entered = False
     if state[0] == MODE_NORMAL:
@@ -134,11 +136,22 @@ def supervise(params, state, separation, dt):
                 state[2] = 0.0
         else:
             state[2] = 0.0
-    if state[0] == MODE_EVASION and separation < params.safety_radius:
-        state[1] = 1.0
-    elif state[1] == 1.0 and (state[0] == MODE_NORMAL or separation
-                              > params.safety_radius + params.critical_release_margin):
+    if state[0] == MODE_NORMAL:
         state[1] = 0.0
+        state[3] = 0.0
+    elif separation < params.safety_radius:
+        state[1] = 1.0
+        state[3] = 0.0
+    elif state[1] == 1.0:
+        # the raised gain moves the plan away, which would clear the flag at once and
+        # bring the plan back: the flag too needs its margin held for release_hold
+        if separation > params.safety_radius + params.critical_release_margin:
+            state[3] += dt
+            if state[3] >= params.release_hold:
+                state[1] = 0.0
+                state[3] = 0.0
+        else:
+            state[3] = 0.0
     return entered
 
 

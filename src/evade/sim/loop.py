@@ -197,7 +197,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
     y_next = np.zeros((H, n))
     x_plant = x_plant0.copy()
     x_plant_next = np.zeros(x_plant0.shape[1])
-    mode_state = np.zeros((H, 3))
+    mode_state = np.zeros((H, 4))
     tie_latched = np.zeros((H, I), dtype=np.bool_)
     standoff = np.zeros((H, 1), dtype=np.bool_)
     last_plan = np.zeros((H, N + 1, n))  # latest plan of each host, made at last_plan_step

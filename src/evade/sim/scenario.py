@@ -105,6 +105,7 @@ class SensorSpec(_Strict):
     max_range: Positive | None = None  # m, overrides the profile
     noise_std: NonNegative = 0.0  # m
     detection_probability: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 1.0
+    track_drop_after_s: Positive = 1.0  # s without a detection before a track is dropped
 
 
 class CoordinationSpec(_Strict):

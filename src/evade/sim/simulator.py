@@ -265,7 +265,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
     if scenario.sensor.max_range is not None:
         overrides["max_range"] = scenario.sensor.max_range
     sensor = sensor_profile(scenario.sensor.profile, **overrides)
-    tracker = default_tracker_params()
+    tracker = default_tracker_params()._replace(
+        drop_after=float(scenario.sensor.track_drop_after_s))
     if scenario.sensor.noise_std > 0:
         tracker = tracker._replace(measurement_std=scenario.sensor.noise_std)
     starts, velocities = bogey_initial_states(scenario, routes[0][0], headings[0])
