@@ -149,6 +149,10 @@ def _metrics_table(name: str, metrics: dict) -> Table:
     table.add_column("value", justify="right")
     collision = bool(m.get("collision"))
     table.add_row("collision", "[bold red]YES[/]" if collision else "[green]no[/]")
+    if m.get("unavoidable_predicted"):
+        table.add_row("unavoidable", "[bold red]predicted[/] at "
+                      f"{_fmt(m.get('unavoidable_predicted_at_s'), 's')} (best plan < collision "
+                      "radius)")
     table.add_row("min separation", _fmt(m.get("min_separation_m"), "m"))
     table.add_row("  at time", _fmt(m.get("time_of_min_separation_s"), "s"))
     table.add_row("  horizontal / vertical",

@@ -79,3 +79,12 @@ def test_sigma_min_variant_runs():
         **{"planner.proximity": "within", "planner.proximity_radius": 25.0}))
     assert not result.metrics.collision
     assert np.any(result.mode == MODE_EVASION)
+
+
+def test_an_unavoidable_encounter_is_reported_as_such(head_on):
+    # 30 m/s head-on with the 50 m laser: 1.5 s of warning, too little for this vehicle
+    doomed = simulate(builtin_scenario("approach-30"))
+    assert doomed.metrics.collision
+    assert doomed.metrics.unavoidable_predicted
+    assert doomed.metrics.unavoidable_predicted_at_s < doomed.metrics.time_of_min_separation_s
+    assert not head_on.metrics.unavoidable_predicted

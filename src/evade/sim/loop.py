@@ -99,7 +99,8 @@ class Recorder(NamedTuple):
     mode: np.ndarray  # (H, S) int8
     critical: np.ndarray  # (H, S) bool
     tie_break: np.ndarray  # (H, S) bool
-    predicted_separation: np.ndarray  # (H, S) m
+    predicted_separation: np.ndarray  # (H, S) m, previous plan vs predictions (supervisor)
+    plan_separation: np.ndarray  # (H, S) m, the new optimal plan vs the (true) predictions
     bogey_position: np.ndarray  # (S+1, B, 3) m, truth
     separation: np.ndarray  # (H, S+1, I) m, truth, to each intruder
     detected: np.ndarray  # (H, S, I) bool
@@ -185,6 +186,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
     detected = np.zeros(I, dtype=np.bool_)
     measurements = np.zeros((I, 3))
     predicted = np.zeros((I, N + 1, 3))
+    predicted_true = np.zeros((I, N + 1, 3))  # before the tie-break displaces any
     valid = np.zeros(I, dtype=np.bool_)
     x_ref = np.zeros((N + 1, n))
     u_ref = np.zeros((N, m))
@@ -273,6 +275,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
             entered = False
             if settings.avoidance:
                 entered = supervise(supervisor, mode_state[h], separation, dt)
+            predicted_true[:] = predicted
             tie = False
             if mode_state[h, 0] == MODE_EVASION:
                 tie = break_head_on_tie(supervisor, vehicle.planning, shifted, Uh, x_ref, pi, vi,
@@ -289,6 +292,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
                 vehicle.planning, cost, solver, x0, x_ref, u_ref, predicted, valid, Uh, work)
             last_plan[h] = work.X
             last_plan_step[h] = k
+            best_separation, _, _ = predicted_separation(work.X, pi, predicted_true, valid)
             # what the vehicle tracks: this plan, or (centralized) the latest one received
             received = True
             if settings.centralized:
@@ -321,6 +325,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
             rec.critical[h, k] = mode_state[h, 1] == 1.0
             rec.tie_break[h, k] = tie
             rec.predicted_separation[h, k] = separation
+            rec.plan_separation[h, k] = best_separation
             rec.detected[h, k, :] = detected
             rec.tracked[h, k, :] = valid
             rec.iterations[h, k] = iterations

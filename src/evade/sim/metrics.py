@@ -40,6 +40,10 @@ class RunMetrics:
     steps: int
     end_reason: str
     terrain_clearance_m: float = math.inf  # minimum height above the ground
+    # the best plan found still predicted a separation below the collision radius: the
+    # planner knew, this early, that the collision could not be avoided
+    unavoidable_predicted: bool = False
+    unavoidable_predicted_at_s: float = math.nan
     obstacle_clearance_m: float = math.inf  # minimum distance to a building
 
     def to_dict(self) -> dict:
@@ -58,12 +62,13 @@ class RunMetrics:
 
 def compute_metrics(time, host_position, bogey_position, course_deviation, command, mode,
                     tie_break, solve_time, iterations, step_time, collision_radius,
-                    end_reason, dt) -> RunMetrics:
+                    end_reason, dt, plan_separation=None) -> RunMetrics:
     """Metrics from arrays of one run.
 
     Shapes: ``time`` (S+1,), ``host_position`` (S+1, 3), ``bogey_position``
     (S+1, B, 3), ``course_deviation`` (S+1,), ``command`` (S, m), ``mode``,
-    ``tie_break``, ``solve_time``, ``iterations``, ``step_time`` (S,).
+    ``tie_break``, ``solve_time``, ``iterations``, ``step_time`` (S,), and
+    ``plan_separation`` (S,): the separation each optimal plan predicted.
     """
     steps = len(solve_time)
     if bogey_position.shape[1] > 0:
@@ -89,6 +94,8 @@ def compute_metrics(time, host_position, bogey_position, course_deviation, comma
     effort = float(np.sum(command[:, 0] ** 2 + command[:, 1] ** 2) * dt) if steps else 0.0
     solve_ms = solve_time * 1e3
     wall = float(np.sum(step_time))
+    doomed = (np.nonzero(plan_separation < collision_radius)[0]
+              if plan_separation is not None else np.zeros(0, dtype=int))
     return RunMetrics(
         min_separation_m=min_sep,
         time_of_min_separation_s=t_min,
@@ -113,4 +120,6 @@ def compute_metrics(time, host_position, bogey_position, course_deviation, comma
         duration_s=float(time[-1]),
         steps=steps,
         end_reason=end_reason,
+        unavoidable_predicted=bool(len(doomed)),
+        unavoidable_predicted_at_s=float(time[doomed[0]]) if len(doomed) else math.nan,
     )

@@ -93,6 +93,7 @@ class SimulationResult:
     critical: np.ndarray
     tie_break: np.ndarray
     predicted_separation: np.ndarray
+    plan_separation: np.ndarray
     bogey_position: np.ndarray
     separation: np.ndarray
     detected: np.ndarray
@@ -131,6 +132,7 @@ class SimulationResult:
             "mode": np.array(self.mode_names[:S]),
             "critical": self.critical, "tie_break": self.tie_break,
             "predicted_separation_m": self.predicted_separation,
+            "plan_separation_m": self.plan_separation,
             "course_deviation_m": self.course_deviation[:S],
             "iterations": self.iterations, "solver_status": self.solver_status,
             "plan_cost": self.plan_cost, "solve_time_s": self.solve_time,
@@ -306,7 +308,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False):
         measured=np.zeros((H, S + 1, n)), command=np.zeros((H, S, m)),
         planned_input=np.zeros((H, S, m)), mode=np.zeros((H, S), dtype=np.int8),
         critical=np.zeros((H, S), dtype=np.bool_), tie_break=np.zeros((H, S), dtype=np.bool_),
-        predicted_separation=np.zeros((H, S)), bogey_position=np.zeros((S + 1, B, 3)),
+        predicted_separation=np.zeros((H, S)), plan_separation=np.zeros((H, S)),
+        bogey_position=np.zeros((S + 1, B, 3)),
         separation=np.zeros((H, S + 1, I)), detected=np.zeros((H, S, I), dtype=np.bool_),
         tracked=np.zeros((H, S, I), dtype=np.bool_), course_deviation=np.zeros((H, S + 1)),
         iterations=np.zeros((H, S), dtype=np.int32),
@@ -356,7 +359,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
             rec.time[:S + 1], hosts_xyz[h], intruders, rec.course_deviation[h, :S + 1],
             rec.command[h, :S], rec.mode[h, :S], rec.tie_break[h, :S], rec.solve_time[h, :S],
             rec.iterations[h, :S], wall, scenario.collision_radius, END_REASONS[int(end)],
-            scenario.planner.dt)
+            scenario.planner.dt, plan_separation=rec.plan_separation[h, :S])
         metrics = replace(
             metrics,
             terrain_clearance_m=float(np.min(hosts_xyz[h][:, 2] - ground_height(
@@ -370,6 +373,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
             planned_input=rec.planned_input[h, :S], mode=rec.mode[h, :S],
             critical=rec.critical[h, :S], tie_break=rec.tie_break[h, :S],
             predicted_separation=rec.predicted_separation[h, :S],
+            plan_separation=rec.plan_separation[h, :S],
             bogey_position=intruders, separation=rec.separation[h, :S + 1],
             detected=rec.detected[h, :S], tracked=rec.tracked[h, :S],
             course_deviation=rec.course_deviation[h, :S + 1], iterations=rec.iterations[h, :S],
