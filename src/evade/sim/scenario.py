@@ -17,6 +17,9 @@ Geometry of a bogey (all at the start of the run, host at the route start):
 
 Angles in files are degrees; the host ``course_deg`` is an aviation course
 (clockwise from north), converted to the ENU frame of :mod:`evade.frames`.
+Bogey geometry is relative to the first host (``host``); ``hosts`` adds UAVs
+that run the same algorithm (``coordination`` says how they plan), ``terrain``
+and ``buildings`` describe the environment.
 """
 
 from __future__ import annotations
