@@ -66,8 +66,10 @@ def test_matched_plant_flies_too():
 
 
 def test_noisy_sensor_is_reproducible_from_the_seed():
+    # no wall-clock budget: with one, a loaded machine could stop a solve early
     scenario = builtin_scenario("head-on").with_changes(
-        **{"sensor.noise_std": 0.3, "sensor.detection_probability": 0.9, "seed": 7})
+        **{"sensor.noise_std": 0.3, "sensor.detection_probability": 0.9, "seed": 7,
+           "planner.time_budget_ms": 0.0})
     a, b = simulate(scenario), simulate(scenario)
     np.testing.assert_array_equal(a.host_position, b.host_position)
     c = simulate(scenario.with_changes(seed=8))
