@@ -27,11 +27,10 @@ from .supervisor import MODE_EVASION
 CASES = (("1 bogey", "head-on"), ("3 bogeys", "three-bogeys"))
 
 
-def _problem_at(result, k, costs, model):
+def _problem_at(result, k, costs, model, course):
     """The optimal-control problem the closed loop solved at period ``k``."""
     scenario = result.scenario
     N = scenario.planner.horizon
-    course = make_course(model, result.route, scenario.host.cruise_speed)
     _, u_ref = reference_along(course, model, result.host_position[k], scenario.planner.dt, N)
     x_ref = result.plan_reference[k]  # as the loop used it (the stand-off rule may move it)
     if result.mode[k] == MODE_EVASION:
@@ -65,9 +64,10 @@ def benchmark_case(name: str, n_reference: int = 40) -> dict:
     recorded = simulate(scenario, record_plans=True)
     args, model = build_loop(scenario)
     costs = args["costs"]
+    course = make_course(model, recorded.route, scenario.host.cruise_speed)
     ours, theirs, ref_ms, our_ms = [], [], [], []
     for k in _reference_sample(recorded, n_reference):
-        problem = _problem_at(recorded, k, costs, model)
+        problem = _problem_at(recorded, k, costs, model, course)
         warm = np.vstack([recorded.plan_inputs[k - 1][1:], recorded.plan_inputs[k - 1][-1:]])
         reference = solve_reference(problem, recorded.plan_start[k], u0=warm)
         ours.append(problem.cost_of(recorded.plan_start[k], recorded.plan_inputs[k]))

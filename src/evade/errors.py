@@ -7,6 +7,15 @@ class EvadeError(Exception):
     """Base class of every error ``evade`` raises on purpose."""
 
 
+def real_number(field: str, value) -> float:
+    """``value`` as a float, or :class:`ConfigError` if it is not a real number (bools too)."""
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(field, f"must be a real number, got {value!r}")
+    return float(value)
+
+
 class ConfigError(EvadeError, ValueError):
     """A setting, scenario file or argument is invalid.
 

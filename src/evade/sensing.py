@@ -35,7 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._jit import kernel
-from .errors import ConfigError
+from .errors import ConfigError, real_number
 
 __all__ = [
     "LASER",
@@ -99,10 +99,7 @@ def validate_sensor_params(params: SensorParams) -> SensorParams:
     """
     values = {}
     for name in SensorParams._fields:
-        value = getattr(params, name)
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ConfigError(name, f"must be a real number, got {value!r}")
-        value = float(value)
+        value = real_number(name, getattr(params, name))
         if math.isnan(value):
             raise ConfigError(name, "must not be NaN")
         values[name] = value

@@ -192,7 +192,7 @@ def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_in
         if latched[l] and (not valid[l] or (obstacles[l, 0, 0] - plan[0, p0]) * ahead_x
                            + (obstacles[l, 0, 1] - plan[0, p1]) * ahead_y < 0.0):
             latched[l] = False
-    distance, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
+    _, bogey, step = predicted_separation(plan, position_index, obstacles, valid)
     # a stand-off (the host has all but stopped, as symmetric cooperative vehicles do when
     # every gradient cancels): keep right, by moving the course reference to the right
     v0 = velocity_index[0]

@@ -44,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._jit import kernel
-from .errors import ConfigError
+from .errors import ConfigError, real_number
 
 __all__ = [
     "MIN_MEASUREMENT_STD",
@@ -119,10 +119,7 @@ def validate_tracker_params(params: TrackerParams) -> TrackerParams:
     """
     values = {}
     for name in TrackerParams._fields:
-        value = getattr(params, name)
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ConfigError(name, f"must be a real number, got {value!r}")
-        value = float(value)
+        value = real_number(name, getattr(params, name))
         if math.isnan(value) or value < 0.0:
             raise ConfigError(name, f"must be >= 0, got {value}")
         if math.isinf(value) and name != "drop_after":

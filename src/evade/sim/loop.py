@@ -275,9 +275,11 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
             entered = False
             if settings.avoidance:
                 entered = supervise(supervisor, mode_state[h], separation, dt)
-            predicted_true[:] = predicted
             tie = False
+            undisplaced = predicted
             if mode_state[h, 0] == MODE_EVASION:
+                predicted_true[:] = predicted  # the tie-break may displace them
+                undisplaced = predicted_true
                 tie = break_head_on_tie(supervisor, vehicle.planning, shifted, Uh, x_ref, pi, vi,
                                         predicted, valid, entered, tie_latched[h],
                                         standoff[h])
@@ -292,7 +294,7 @@ def fly(settings, vehicle, costs, solver, supervisor, sensor, tracker, courses, 
                 vehicle.planning, cost, solver, x0, x_ref, u_ref, predicted, valid, Uh, work)
             last_plan[h] = work.X
             last_plan_step[h] = k
-            best_separation, _, _ = predicted_separation(work.X, pi, predicted_true, valid)
+            best_separation, _, _ = predicted_separation(work.X, pi, undisplaced, valid)
             # what the vehicle tracks: this plan, or (centralized) the latest one received
             received = True
             if settings.centralized:

@@ -340,7 +340,7 @@ def simulate(scenario: Scenario, record_plans: bool = False) -> SimulationResult
     intruders (the other hosts, then the bogeys).
     """
     args, model = build_loop(scenario, record_plans)
-    hills, buildings = terrain_array(scenario), buildings_array(scenario)
+    hills, buildings = args["costs"].normal.hills, args["costs"].normal.buildings
     steps, end = fly(**args)
     rec = args["rec"]
     S = int(steps)

@@ -180,6 +180,18 @@ def _clip(value, limit):
 
 
 @kernel
+def thrust_direction(phi, theta, psi):
+    """World direction ``R e3`` of the rotor thrust for ZYX Euler angles [rad]."""
+    cphi = math.cos(phi)
+    sphi = math.sin(phi)
+    sth = math.sin(theta)
+    cpsi = math.cos(psi)
+    spsi = math.sin(psi)
+    return (cpsi * sth * cphi + spsi * sphi, spsi * sth * cphi - cpsi * sphi,
+            math.cos(theta) * cphi)
+
+
+@kernel
 def r50_derivative(p, x, u, wind, xdot):
     """``xdot[:] = dx/dt`` (15,) of the R-50 plant with its autopilot (module doc).
 
@@ -202,13 +214,9 @@ def r50_derivative(p, x, u, wind, xdot):
     sphi = math.sin(phi)
     cth = math.cos(theta)
     sth = math.sin(theta)
-    cpsi = math.cos(psi)
-    spsi = math.sin(psi)
 
     # Translational dynamics.
-    e0 = cpsi * sth * cphi + spsi * sphi
-    e1 = spsi * sth * cphi - cpsi * sphi
-    e2 = cth * cphi
+    e0, e1, e2 = thrust_direction(phi, theta, psi)
     rx = vx - wind[0]
     ry = vy - wind[1]
     rz = vz - wind[2]
@@ -258,19 +266,12 @@ def r50_output(p, x, y):
     ``ax, ay`` [m/s^2] are the horizontal part of ``thrust R e3``, the tilt
     acceleration before drag (the planning model's acceleration state).
     """
-    phi = x[6]
-    theta = x[7]
-    psi = x[8]
-    cphi = math.cos(phi)
-    sphi = math.sin(phi)
-    sth = math.sin(theta)
-    cpsi = math.cos(psi)
-    spsi = math.sin(psi)
+    e0, e1, _ = thrust_direction(x[6], x[7], x[8])
     for i in range(6):
         y[i] = x[i]
-    y[6] = x[14] * (cpsi * sth * cphi + spsi * sphi)
-    y[7] = x[14] * (spsi * sth * cphi - cpsi * sphi)
-    y[8] = psi
+    y[6] = x[14] * e0
+    y[7] = x[14] * e1
+    y[8] = x[8]
 
 
 @kernel
