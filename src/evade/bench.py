@@ -123,13 +123,15 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
     loop = build_loop(scenario)
     costs, model = loop.costs, loop.model
     course = make_course(model, recorded.route, scenario.host.cruise_speed)
-    ours, theirs, ref_ms, our_ms = [], [], [], []
+    ours, theirs, ref_ms, our_ms, mismatch, failed = [], [], [], [], [], 0
     for k in _reference_sample(recorded, n_reference):
         problem = _problem_at(recorded, k, costs, model, course)
         warm = np.vstack([recorded.plan_inputs[k - 1][1:], recorded.plan_inputs[k - 1][-1:]])
         reference = solve_reference(problem, recorded.plan_start[k], u0=warm)
         ours.append(problem.cost_of(recorded.plan_start[k], recorded.plan_inputs[k]))
         theirs.append(reference.cost)
+        mismatch.append(reference.cost_mismatch)  # IPOPT's objective vs our cost at its plan
+        failed += not reference.success
         ref_ms.append(reference.solve_time * 1e3)
         our_ms.append(recorded.solve_time[k] * 1e3)
     ours_a, theirs_a = np.array(ours), np.array(theirs)
@@ -155,6 +157,8 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
         "iterations_mean": float(np.mean(timed.iterations)),
         "reference_solves": len(ours),
         "reference_ms_median": float(np.median(ref_ms)),
+        "reference_failures": int(failed),
+        "reference_cost_mismatch_max": float(max(mismatch)),
         # the speed-up compares the same problems: IPOPT's time over ours at the sampled steps
         "sample_solve_ms_median": float(np.median(our_ms)),
         "speedup": float(np.median(ref_ms) / np.median(our_ms)),
@@ -173,7 +177,8 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
 # the per-solver keys kept in each case's ``by_solver`` table
 _SOLVER_KEYS = ("solve_ms_median", "solve_ms_p95", "solve_ms_evasion_median",
                 "solve_ms_evasion_p99", "evasion_steps", "iterations_mean", "speedup",
-                "cost_gap_pct", "cost_gap_pct_max_per_solve", "min_separation_m")
+                "cost_gap_pct", "cost_gap_pct_max_per_solve", "reference_failures",
+                "reference_cost_mismatch_max", "min_separation_m")
 
 
 def closed_loop_case(name: str, n_reference: int = 40) -> dict:

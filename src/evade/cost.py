@@ -116,14 +116,14 @@ def proximity_penalty(cost, dx, dy, dz):
     return 1.0 / (g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon)
 
 
+# The penalty kernels below take the spreads as numbers, not the obstacle array: the
+# array passed into these inlined, branching kernels inside the horizon loop kept
+# reference-count updates in the loop, which made a rollout three times slower.
+
+
 @inline_kernel
-def _shaped(cost, obstacles, l, k, dx, dy, dz):
+def _shaped(cost, sigma_h, sigma_z, dx, dy, dz):
     """The volume-shaped penalty (module doc): ``(P, dP/ddx, dP/ddy, dP/ddz)``."""
-    sigma_h = 0.0
-    sigma_z = 0.0
-    if obstacles.shape[2] >= 5:
-        sigma_h = obstacles[l, k, 3]
-        sigma_z = obstacles[l, k, 4]
     base = cost.volume_extent[0]
     radius = base + cost.inflation * sigma_h
     height = cost.volume_extent[1] + cost.inflation * sigma_z
@@ -156,26 +156,28 @@ def _shaped(cost, obstacles, l, k, dx, dy, dz):
 
 
 @inline_kernel
-def proximity_term(cost, obstacles, l, k, dx, dy, dz):
-    """Eq. (8), or its volume-shaped form, for bogey ``l`` at horizon step ``k`` with the
-    vehicle's offset ``(dx, dy, dz)`` [m] from it (without the gain w_P)."""
+def proximity_term(cost, sigma_h, sigma_z, dx, dy, dz):
+    """Eq. (8), or its volume-shaped form, for the vehicle's offset ``(dx, dy, dz)`` [m]
+    from a predicted bogey position with 1-sigma spreads ``(sigma_h, sigma_z)`` [m]
+    (without the gain w_P)."""
     if cost.volume_extent[0] <= 0.0:
         return proximity_penalty(cost, dx, dy, dz)
     radius = cost.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return 0.0
-    return _shaped(cost, obstacles, l, k, dx, dy, dz)[0]
+    return _shaped(cost, sigma_h, sigma_z, dx, dy, dz)[0]
 
 
 @inline_kernel
-def proximity_gradient(cost, obstacles, l, k, dx, dy, dz):
+def proximity_gradient(cost, sigma_h, sigma_z, dx, dy, dz):
     """Gradient of ``w_P P`` (eq. 8, or its volume-shaped form) with respect to the vehicle
-    position [cost/m] for its offset ``(dx, dy, dz)`` [m] from bogey ``l`` at step ``k``."""
+    position [cost/m] for its offset ``(dx, dy, dz)`` [m] from a predicted bogey position
+    with 1-sigma spreads ``(sigma_h, sigma_z)`` [m]."""
     radius = cost.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return 0.0, 0.0, 0.0
     if cost.volume_extent[0] > 0.0:
-        _, gx, gy, gz = _shaped(cost, obstacles, l, k, dx, dy, dz)
+        _, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
         return (cost.proximity_gain * gx, cost.proximity_gain * gy,
                 cost.proximity_gain * gz)
     g0, g1, g2 = cost.proximity_shape
@@ -251,10 +253,13 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
         over_speed * over_speed + over_climb * over_climb
         + over_descent * over_descent + below_floor * below_floor)
     if cost.proximity_gain != 0.0:
+        spread = obstacles.shape[2] >= 5
         for l in range(obstacles.shape[0]):
             if valid[l]:
+                sigma_h = obstacles[l, k, 3] if spread else 0.0
+                sigma_z = obstacles[l, k, 4] if spread else 0.0
                 value += cost.proximity_gain * proximity_term(
-                    cost, obstacles, l, k, X[k, p0] - obstacles[l, k, 0],
+                    cost, sigma_h, sigma_z, X[k, p0] - obstacles[l, k, 0],
                     X[k, p1] - obstacles[l, k, 1], X[k, p2] - obstacles[l, k, 2])
     for o in range(cost.buildings.shape[0]):
         dx, dy, dz = building_offset(cost.buildings[o], X[k, p0], X[k, p1], X[k, p2])
@@ -308,6 +313,7 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
     if cost.proximity_gain != 0.0:
         g0, g1, g2 = cost.proximity_shape
         radius = cost.proximity_radius
+        spread = obstacles.shape[2] >= 5
         for l in range(obstacles.shape[0]):
             if not valid[l]:
                 continue
@@ -317,7 +323,9 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
             if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
                 continue
             if cost.volume_extent[0] > 0.0:
-                _, gx, gy, gz = _shaped(cost, obstacles, l, k, dx, dy, dz)
+                sigma_h = obstacles[l, k, 3] if spread else 0.0
+                sigma_z = obstacles[l, k, 4] if spread else 0.0
+                _, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
                 lx[p0] += cost.proximity_gain * gx
                 lx[p1] += cost.proximity_gain * gy
                 lx[p2] += cost.proximity_gain * gz

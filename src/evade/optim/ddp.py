@@ -334,7 +334,7 @@ def _local_shift(H, P, C, M, HP, L, scale, constrained):
     return np.inf
 
 
-@inline_kernel
+@kernel
 def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step, w, z, warm):
     """Solve ``min Qu^T d + 1/2 d^T H d, u_bar + d admissible`` by projected Newton.
 

@@ -21,8 +21,10 @@ The cost is written term by term as in :mod:`evade.cost`:
 * ``1/2 (u - u_ref)^T R (u - u_ref)``;
 * ``S(x)`` with its ``max(0, .)^2`` terms (``fmax``);
 * ``w_P P(d)`` of eq. (8) per valid bogey, with the bogey positions of step
-  ``k`` (stages ``k = 0 .. N-1`` at ``x_k``, the terminal cost at ``x_N``), and
-  the ``sigma_min`` variant by ``if_else``;
+  ``k`` (stages ``k = 0 .. N-1`` at ``x_k``, the terminal cost at ``x_N``), the
+  ``sigma_min`` variant by ``if_else``, and the penalty shaped to a protected
+  volume (``volume_extent``, ``volume_power``, ``inflation`` with the obstacle
+  rows' uncertainty columns) when the cost has one;
 * the terminal weights ``Q_F``.
 
 The horizontal speed inside ``S(x)`` is ``sqrt(vx^2 + vy^2 + 1e-12)`` (the same
@@ -113,6 +115,25 @@ class ReferenceResult:
         return abs(self.cost - self.cost_check) / max(1.0, abs(self.cost_check))
 
 
+def _symbolic_shaped_penalty(cost, obstacles, l, dx, dy, dz):
+    """The volume-shaped form of eq. (8) (``evade.cost`` module doc) for bogey column ``l``.
+
+    ``obstacles`` is (3, B) or (5, B): rows 3 and 4 are the prediction's 1-sigma
+    horizontal and vertical position uncertainty [m], which grow the volume by
+    ``inflation`` sigmas.
+    """
+    base, half_height = (float(v) for v in cost.volume_extent)
+    radius, height = base, half_height
+    if obstacles.shape[0] >= 5:
+        radius = base + cost.inflation * obstacles[3, l]
+        height = half_height + cost.inflation * obstacles[4, l]
+    a = (dx * dx + dy * dy) / (radius * radius)
+    b = dz * dz / (height * height)
+    power = float(cost.volume_power)
+    s = a + b if power == 1.0 else (a**power + b**power) ** (1.0 / power)
+    return 1 / (base * base * s + cost.proximity_epsilon)
+
+
 def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):
     """``_state_cost`` of :mod:`evade.cost` with CasADi expressions.
 
@@ -150,8 +171,11 @@ def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):
             dx = x[pi[0]] - obstacles[0, l]
             dy = x[pi[1]] - obstacles[1, l]
             dz = x[pi[2]] - obstacles[2, l]
-            penalty = 1 / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz
-                           + cost.proximity_epsilon)
+            if cost.volume_extent[0] > 0.0:
+                penalty = _symbolic_shaped_penalty(cost, obstacles, l, dx, dy, dz)
+            else:
+                penalty = 1 / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz
+                               + cost.proximity_epsilon)
             if cost.proximity_radius > 0.0:
                 d2 = dx * dx + dy * dy + dz * dz
                 penalty = ca.if_else(d2 >= cost.proximity_radius**2, 0, penalty)
@@ -212,7 +236,7 @@ def build_reference_nlp(problem, x0):
     # called once per step (CasADi inlines SX functions called on SX arguments)
     xs, us = ca.SX.sym("x", n), ca.SX.sym("u", m)
     xr, ur = ca.SX.sym("x_ref", n), ca.SX.sym("u_ref", m)
-    ob = ca.SX.sym("eta", 3, len(valid))
+    ob = ca.SX.sym("eta", obstacles.shape[2], len(valid))  # [x, y, z(, sigma_h, sigma_z)]
     R = cost.input_weight
     stage = _symbolic_state_cost(ca, cost, cost.state_weight, xs, xr, ob)
     for j in range(m):

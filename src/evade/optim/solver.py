@@ -290,8 +290,9 @@ def _check_problem(problem) -> None:
                                                  "OptimalControlProblem.build")
     o, v = problem.obstacles, problem.valid
     if not (isinstance(o, np.ndarray) and o.dtype == np.float64 and o.ndim == 3
-            and o.shape[1:] == (N + 1, 3) and o.flags.c_contiguous and np.all(np.isfinite(o))
-            and isinstance(v, np.ndarray) and v.dtype == np.bool_ and v.shape == (o.shape[0],)):
+            and o.shape[1] == N + 1 and o.shape[2] in (3, 5) and o.flags.c_contiguous
+            and np.all(np.isfinite(o)) and isinstance(v, np.ndarray) and v.dtype == np.bool_
+            and v.shape == (o.shape[0],)):
         raise ConfigError("problem.obstacles", "invalid: build problems with "
                                                "OptimalControlProblem.build")
 

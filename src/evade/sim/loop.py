@@ -426,7 +426,7 @@ def _record_host_period(rec, h, k, vehicle, host):
         rec.plan_inputs[h, k] = host.U
         rec.plan_start[h, k] = host.x0
         rec.plan_reference[h, k] = host.x_ref
-        rec.predicted[h, k] = host.obstacles[:, :, :3]
+        rec.predicted[h, k] = host.obstacles
 
 
 @kernel

@@ -74,8 +74,9 @@ SERIES: tuple[Series, ...] = (
            table=False),
     Series("plan_reference", ("H", "P", "N1", "n"), np.float64, "state",
            "x_ref each plan tracked", table=False),
-    Series("predicted", ("H", "P", "I", "N1", 3), np.float64, "m",
-           "intruder predictions the plan used", table=False),
+    Series("predicted", ("H", "P", "I", "N1", 5), np.float64, "m",
+           "intruder predictions the plan used: x, y, z and their 1-sigma horizontal and "
+           "vertical spreads", table=False),
 )
 """Every recorded series (module doc)."""
 

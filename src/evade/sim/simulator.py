@@ -564,7 +564,8 @@ class Simulation:
 
     ``time`` [s]; ``host_position`` / ``host_velocity`` (H, 3); ``intruder_position``
     / ``intruder_velocity`` (B, 3) of the bogeys; ``mode`` (H,); ``tracked`` (H, I);
-    ``predicted`` (H, I, N+1, 3); ``plan`` (H, N+1, 3) planned positions.
+    ``predicted`` (H, I, N+1, 5): x, y, z [m] and the 1-sigma horizontal and vertical
+    spreads [m] of each prediction; ``plan`` (H, N+1, 3) planned positions.
 
     The record is this period's row of every per-period series of host 0 (and
     ``hosts``: one per host). ``terminated`` is a collision that ends the run,

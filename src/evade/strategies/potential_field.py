@@ -65,7 +65,9 @@ def potential_field_plan(params, guidance, vehicle, host, k, dt, x0, entered):
     gz = 0.0
     for l in range(host.obstacles.shape[0]):
         if host.valid[l]:
-            a, b, c = proximity_gradient(cost, host.obstacles, l, 0,
+            spread = host.obstacles.shape[2] >= 5
+            a, b, c = proximity_gradient(cost, host.obstacles[l, 0, 3] if spread else 0.0,
+                                         host.obstacles[l, 0, 4] if spread else 0.0,
                                          host.y[pi[0]] - host.obstacles[l, 0, 0],
                                          host.y[pi[1]] - host.obstacles[l, 0, 1],
                                          host.y[pi[2]] - host.obstacles[l, 0, 2])
