@@ -10,6 +10,7 @@ folder is therefore named after a hash of the whole package's source
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -18,7 +19,10 @@ import numba
 from numba import njit
 
 
+@functools.cache
 def _source_hash() -> str:
+    """Hash of the package's source files (read once per process: the gain cache asks
+    for it on every new trim)."""
     digest = hashlib.sha1()
     package = Path(__file__).resolve().parent
     for path in sorted(package.rglob("*.py")):
