@@ -280,14 +280,22 @@ def course_reference(course, position, dt, position_index, heading_index, x_ref,
         _timed_reference(course, t, dt, heading_index, x_ref, u_ref)
         return
     route = course.route
+    # the record's arrays once, outside the loop (a field read costs a reference-count
+    # update per access)
+    leg_states = course.leg_states
+    leg_inputs = course.leg_inputs
+    n = x_ref.shape[1]
+    m = u_ref.shape[1]
     segment, fraction, _ = _segment_projection(route, position)
     n_segments = route.shape[0] - 1
     step = course.cruise_speed * dt
     length = _leg_length(route, segment)
     for k in range(x_ref.shape[0]):
-        x_ref[k, :] = course.leg_states[segment]
+        for i in range(n):
+            x_ref[k, i] = leg_states[segment, i]
         if k < u_ref.shape[0]:
-            u_ref[k, :] = course.leg_inputs[segment]
+            for j in range(m):
+                u_ref[k, j] = leg_inputs[segment, j]
         for a in range(3):
             x_ref[k, position_index[a]] = route[segment, a] + fraction * (
                 route[segment + 1, a] - route[segment, a])
