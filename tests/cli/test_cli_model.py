@@ -6,19 +6,12 @@ import json
 
 import pyarrow.parquet as pq
 import pytest
+from test_cli_campaign import _one_line_error  # the same check as the campaign tests
 from typer.testing import CliRunner
 
 from evade.cli import app
 
 runner = CliRunner()
-
-
-def _one_line_error(result, field):
-    assert result.exit_code == 2, (result.stdout, result.stderr)
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("error: ") and field in lines[0], result.stderr
 
 
 def test_campaign_model_prints_the_campaign_keys_plus_model(tmp_path):
