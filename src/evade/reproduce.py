@@ -37,7 +37,9 @@ COLUMNS = ("scenario", "description", "min_separation_m", "collision", "max_devi
 
 
 PINNED_COLUMNS = ("min_separation_m", "collision", "max_deviation_m", "rejoin_time_s")
-"""The table's columns that do not depend on the machine (tests/test_reproduce.py pins them)."""
+"""The table's columns that do not depend on the machine's speed (solve times do); the
+last bits of their arithmetic do depend on the CPU, so tests/test_reproduce.py pins them
+per CPU seen."""
 
 
 def table_row(name: str, result) -> dict:
@@ -120,7 +122,7 @@ def reproduce(out_dir, progress=None, figures: bool = True) -> list[dict]:
 
 def pin_table(path) -> dict:
     """Fly every built-in as the table does and write its :data:`PINNED_COLUMNS` to
-    ``path`` (JSON): the reference of tests/test_reproduce.py."""
+    ``path`` (JSON): a reference of tests/test_reproduce.py (one per CPU)."""
     pinned = {}
     for name in builtin_names():
         row = table_row(name, simulate(paper_scenario(name), record_plans=False))

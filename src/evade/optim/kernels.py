@@ -3,7 +3,8 @@
 Each piece is its own kernel, tested alone:
 
 * :func:`rollout_cost`      forward rollout of eq. (1) and the cost V of eq. (4);
-* :func:`costate_gradient`  backward costate recursion and dH/du;
+* :func:`costate_gradient`  backward costate recursion and dH/du (its scratch
+  arrays one by one: :func:`costate_gradient_into`);
 * :func:`solve_projected_gradient`  the iteration: direction, projection onto
   the input bounds (eq. 6), non-monotone Armijo line search, spectral
   (Barzilai-Borwein) step, stopping rules.
@@ -127,24 +128,30 @@ def rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
 
 @kernel
 def costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, gradient):
-    """Backward costate recursion; write dV/dU (N, m) into ``gradient``."""
+    """Backward costate recursion; write dV/dU (N, m) into ``gradient`` (scratch from
+    ``work``: :func:`costate_gradient_into` with its arrays)."""
+    costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, work.costate,
+                          work.costate_next, work.A, work.B, work.lx, work.lu, work.u_tmp,
+                          gradient)
+
+
+@kernel
+def costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next,
+                          A, B, lx, lu, u_tmp, gradient):
+    """:func:`costate_gradient` with its scratch arrays passed one by one: the solvers'
+    iterations call this form, since numba counts a reference to every array of a
+    workspace record on each call that receives the record."""
     N = U.shape[0]
     n = X.shape[1]
     m = U.shape[1]
-    lam = work.costate
-    lam_next = work.costate_next
-    A = work.A
-    B = work.B
-    lx = work.lx
-    lu = work.lu
     q, r, qf = weight_arrays(cost)
     terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next)
     for k in range(N - 1, -1, -1):
         stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu)
         # lam = A^T lam_next + dL/dx,  dV/du_k = B^T lam_next + dL/du
-        model_vjp(model, X[k], U[k], lam_next, lam, work.u_tmp, A, B)
+        model_vjp(model, X[k], U[k], lam_next, lam, u_tmp, A, B)
         for j in range(m):
-            gradient[k, j] = lu[j] + work.u_tmp[j]
+            gradient[k, j] = lu[j] + u_tmp[j]
         for c in range(n):
             lam_next[c] = lam[c] + lx[c]
 
@@ -262,6 +269,12 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     G = work.gradient
     D = work.direction
     u_tmp = work.u_tmp
+    costate = work.costate
+    costate_next = work.costate_next
+    jac_a = work.A
+    jac_b = work.B
+    lx = work.lx
+    lu = work.lu
     ok, status = start_inputs(model, x0, U, u_ref)
     if not ok:
         value = nonfinite_start(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X)
@@ -270,7 +283,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     pg_norm = np.inf
     if not np.isfinite(value):
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
-    costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G)
+    costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
+                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
     if not all_finite(G):
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
     memory = max(1, min(settings.memory, _HISTORY))
@@ -316,7 +330,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             best_is_current = True
             memory = 1
             history[0] = value
-            costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G)
+            costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
+                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
             continue
         if stop >= 0:
             status = stop
@@ -356,8 +371,9 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         if not accepted or slope >= 0.0:
             status = STATUS_LINE_SEARCH
             break
-        costate_gradient(model, cost, work.X_trial, work.U_trial, x_ref, u_ref, obstacles,
-                         valid, work, work.gradient_new)
+        costate_gradient_into(model, cost, work.X_trial, work.U_trial, x_ref, u_ref,
+                              obstacles, valid, costate, costate_next, jac_a, jac_b, lx, lu,
+                              u_tmp, work.gradient_new)
         if not all_finite(work.gradient_new):
             status = STATUS_NONFINITE
             break
@@ -389,7 +405,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         X[:, :] = work.X_best
         value = best
         # the reported stationarity measure belongs to the returned iterate
-        costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G)
+        costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
+                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
         pg_norm = projected_gradient_norm(model, U, G, scale, u_tmp)
     work.step[0] = step
     elapsed = (monotonic_ns() - start) * 1e-9

@@ -7,7 +7,8 @@ Per control period ``dt``, for every host (a UAV running an avoidance strategy):
 
 and then every aircraft moves on together and the period is recorded. Each
 block is its own kernel over a :class:`HostState` (the host's plant, tracks,
-plan and scratch arrays) and explicit inputs; the link of the centralized fleet
+plan and scratch arrays; the kernels get it as a :class:`HostRef`, the same arrays
+behind one pointer) and explicit inputs; the link of the centralized fleet
 and the recording sit between the blocks, not inside them:
 
 * :func:`sense` - range-limited detection of the intruders (:mod:`evade.sensing`);
@@ -42,6 +43,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba.core import types as numba_types
+from numba.experimental import structref
 
 from .._jit import kernel
 from ..clock import monotonic_ns
@@ -169,6 +172,40 @@ class HostState(NamedTuple):
     report: np.ndarray  # (REPORT_SIZE,) the strategy's report (strategies.base)
     period: np.ndarray  # (PERIOD_SIZE,) the loop's per-period outputs
     standby: np.ndarray  # (N, m) the previous plan's inputs, shifted (the fallback)
+
+
+
+@structref.register
+class HostRefType(numba_types.StructRef):
+    """numba type of :class:`HostRef`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, numba_types.unliteral(typ)) for name, typ in fields)
+
+
+class HostRef(structref.StructRefProxy):
+    """A :class:`HostState` as the compiled blocks receive it: the same arrays behind one
+    reference (:func:`host_ref`).
+
+    Why: numba passes a NamedTuple by value and counts a reference to every array in it
+    on each call; a host holds about 120 arrays (its tracks, solver workspace and strategy
+    memory included), so each block call cost about 1.5 us in reference counting alone.
+    A StructRef is passed as one pointer. Python code keeps reading the HostState.
+    """
+
+
+structref.define_proxy(HostRef, HostRefType, list(HostState._fields))
+
+
+@kernel
+def _new_host_ref(fields):
+    return HostRef(*fields)
+
+
+def host_ref(state: HostState) -> HostRef:
+    """The :class:`HostRef` of ``state``: its arrays shared, not copied, so what the
+    kernels write through the reference is read back through ``state``."""
+    return _new_host_ref(tuple(state))
 
 
 class World(NamedTuple):

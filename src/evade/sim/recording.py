@@ -2,8 +2,9 @@
 
 :data:`SERIES` is the one declaration. From it come:
 
-* :class:`Recorder`, the preallocated arrays the compiled loop fills
-  (a namedtuple numba passes by reference);
+* :class:`Recorder`, the preallocated arrays the compiled loop fills, and
+  :class:`RecorderRef`, the same arrays behind one reference as the kernels get them
+  (:func:`recorder_ref`);
 * :func:`allocate_recorder`, which sizes them for a run;
 * :func:`host_view`, one host's arrays trimmed to the steps flown (the
   fields of :class:`~evade.sim.simulator.SimulationResult`);
@@ -22,6 +23,10 @@ from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
+from numba.core import types as numba_types
+from numba.experimental import structref
+
+from .._jit import kernel
 
 
 @dataclass(frozen=True)
@@ -115,6 +120,32 @@ def allocate_recorder(sizes: dict) -> Recorder:
         arrays[series.name] = np.zeros(shape, dtype=series.dtype)
     return Recorder(**arrays)
 
+
+
+@structref.register
+class RecorderRefType(numba_types.StructRef):
+    """numba type of :class:`RecorderRef`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, numba_types.unliteral(typ)) for name, typ in fields)
+
+
+class RecorderRef(structref.StructRefProxy):
+    """A :class:`Recorder`'s arrays behind one reference: numba passes a namedtuple by
+    value and counts a reference to each of its arrays on every call."""
+
+
+structref.define_proxy(RecorderRef, RecorderRefType, list(Recorder._fields))
+
+
+@kernel
+def _new_recorder_ref(fields):
+    return RecorderRef(*fields)
+
+
+def recorder_ref(rec: Recorder) -> RecorderRef:
+    """The :class:`RecorderRef` of ``rec`` (its arrays shared, not copied)."""
+    return _new_recorder_ref(tuple(rec))
 
 def host_view(rec: Recorder, host: int, steps: int) -> dict:
     """Host ``host``'s arrays, trimmed to ``steps`` periods flown: {series name: array}.

@@ -35,12 +35,21 @@ from .loop import (
     Vehicle,
     begin,
     fly,
+    host_ref,
     make_host_state,
     make_world,
     step_period,
 )
 from .metrics import compute_metrics
-from .recording import SERIES, Recorder, allocate_recorder, dimensions, host_view, step_table
+from .recording import (
+    SERIES,
+    Recorder,
+    allocate_recorder,
+    dimensions,
+    host_view,
+    recorder_ref,
+    step_table,
+)
 from .scenario import Scenario
 from .validation import check_arguments, check_bogeys, check_hosts, check_memory
 
@@ -279,19 +288,27 @@ class Loop:
     tracker: object
     wind: np.ndarray
     traffic: Traffic
-    hosts: tuple
+    hosts: tuple  # HostState of each host (what Python reads)
     world: object
     rec: Recorder
     model: object  # planning model of host 0
     strategy: str
     record_plans: bool
     mode_costs: tuple  # ModeCosts of each host
+    host_refs: tuple = ()  # HostRef of each host, the same arrays (what the kernels get)
+    rec_ref: object = None  # RecorderRef of rec, the same arrays (what the kernels get)
+
+    def __post_init__(self):
+        if not self.host_refs:
+            self.host_refs = tuple(host_ref(host) for host in self.hosts)
+        if self.rec_ref is None:
+            self.rec_ref = recorder_ref(self.rec)
 
     def kernel_args(self) -> tuple:
         """The positional arguments of :func:`evade.sim.loop.fly`."""
         return (self.settings, self.vehicles, self.guidances, self.strategies, self.supervisor,
-                self.sensor, self.tracker, self.wind, self.traffic, self.hosts, self.world,
-                self.rec)
+                self.sensor, self.tracker, self.wind, self.traffic, self.host_refs,
+                self.world, self.rec_ref)
 
     @property
     def costs(self):
@@ -587,7 +604,7 @@ class Simulation:
         self.scenario = scenario
         self.loop = build_loop(scenario, self.record_plans)
         begin(self.loop.settings, self.loop.vehicles, self.loop.guidances,
-              self.loop.traffic, self.loop.hosts, self.loop.world, self.loop.rec)
+              self.loop.traffic, self.loop.host_refs, self.loop.world, self.loop.rec_ref)
         self.k = 0
         return self.observation()
 

@@ -59,22 +59,23 @@ class MpcMemory(NamedTuple):
 def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
     """One MPC period (module doc); writes ``host.U``, ``host.work.X`` and the report."""
     evading = host.mode_state[0] == MODE_EVASION
+    memory = host.memory  # read once: each read counts a reference to its ~50 arrays
     tie = False
     if evading and params.supervisor.volume_radius > 0.0:
         tie = break_tie_volume(params.supervisor, vehicle.planning, host.shifted, host.U,
                                host.x_ref, vehicle.position_index, vehicle.velocity_index,
                                vehicle.accel_inputs, host.obstacles, host.valid,
-                               host.settled, entered, host.memory.tie_latched,
-                               host.memory.vertical, host.memory.standoff)
+                               host.settled, entered, memory.tie_latched,
+                               memory.vertical, memory.standoff)
     elif evading:
         tie = break_head_on_tie(params.supervisor, vehicle.planning, host.shifted, host.U,
                                 host.x_ref, vehicle.position_index, vehicle.velocity_index,
                                 vehicle.accel_inputs, host.obstacles, host.valid, entered,
-                                host.memory.tie_latched, host.memory.standoff)
+                                memory.tie_latched, memory.standoff)
     else:
-        host.memory.tie_latched[:] = False
-        host.memory.vertical[:] = 0.0
-        host.memory.standoff[0] = False
+        memory.tie_latched[:] = False
+        memory.vertical[:] = 0.0
+        memory.standoff[0] = False
     if evading:
         cost = params.costs.critical if host.mode_state[1] == 1.0 else params.costs.evasion
     else:
@@ -82,8 +83,8 @@ def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
     if params.solver_kind == SOLVER_DDP:
         value, iterations, status, _, solve_time = solve_ddp(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,
-            host.obstacles, host.valid, host.U, host.memory.ddp)
-        host.work.X[:, :] = host.memory.ddp.X
+            host.obstacles, host.valid, host.U, memory.ddp)
+        host.work.X[:, :] = memory.ddp.X
     else:
         value, iterations, status, _, solve_time = solve_projected_gradient(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,

@@ -1,0 +1,54 @@
+"""The compiled loop's state records: the references the kernels get share the arrays."""
+
+import numpy as np
+from numba import njit
+
+from evade.sim import builtin_scenario
+from evade.sim.loop import HostRef, host_ref
+from evade.sim.recording import RecorderRef, recorder_ref
+from evade.sim.simulator import build_loop, simulate
+
+
+@njit
+def _write_through(host, rec):
+    host.U[0, 0] = 7.0
+    host.work.X[1, 1] = 3.0
+    host.table.state[0, 0] = 2.0
+    host.mode_state[0] = 1.0
+    rec.time[1] = 0.5
+    return host.plant_state[0] + rec.measured[0, 0, 0]
+
+
+def _loop():
+    return build_loop(builtin_scenario("head-on").with_changes(duration_s=1.0))
+
+
+def test_kernels_get_references_to_the_python_records():
+    loop = _loop()
+    args = loop.kernel_args()
+    assert all(isinstance(ref, HostRef) for ref in args[9])
+    assert isinstance(args[11], RecorderRef)
+    assert len(args[9]) == len(loop.hosts)
+
+
+def test_a_kernel_writes_through_the_references_into_the_python_arrays():
+    loop = _loop()
+    state, rec = loop.hosts[0], loop.rec
+    state.plant_state[0] = 11.0
+    rec.measured[0, 0, 0] = -1.0
+    read = _write_through(host_ref(state), recorder_ref(rec))
+    assert read == 10.0  # the kernel saw what Python wrote
+    assert state.U[0, 0] == 7.0  # and Python sees what the kernel wrote
+    assert state.work.X[1, 1] == 3.0  # nested records included
+    assert state.table.state[0, 0] == 2.0
+    assert state.mode_state[0] == 1.0
+    assert rec.time[1] == 0.5
+
+
+def test_the_python_records_hold_the_flown_run():
+    scenario = builtin_scenario("head-on").with_changes(duration_s=2.0)
+    result = simulate(scenario)
+    assert len(result.mode) == 50
+    assert np.all(np.isfinite(result.host_position))
+    travelled = np.linalg.norm(result.host_position[-1] - result.host_position[0])
+    assert 4.0 < travelled < 8.0  # 3 m/s for 2 s: the kernels filled the Python arrays
