@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numba
 from numba import njit
+from numba.core import types as numba_types
 
 
 @functools.cache
@@ -82,3 +83,12 @@ def kernel(function):
 def inline_kernel(function):
     """Compile a small kernel that callers inline at the numba IR level."""
     return njit(inline="always", **JIT_OPTIONS)(function)
+
+
+class RecordRefType(numba_types.StructRef):
+    """Base of the numba types of records the kernels receive as one pointer (a StructRef
+    with a NamedTuple's fields, typed as their values): numba passes a NamedTuple by
+    value and counts a reference to every array in it on each call."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, numba_types.unliteral(typ)) for name, typ in fields)

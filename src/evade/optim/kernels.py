@@ -330,8 +330,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             best_is_current = True
             memory = 1
             history[0] = value
-            costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
-                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
+            costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid,
+                                  costate, costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
             continue
         if stop >= 0:
             status = stop
@@ -406,7 +406,7 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         value = best
         # the reported stationarity measure belongs to the returned iterate
         costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
-                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
+                              costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
         pg_norm = projected_gradient_norm(model, U, G, scale, u_tmp)
     work.step[0] = step
     elapsed = (monotonic_ns() - start) * 1e-9

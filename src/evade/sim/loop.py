@@ -43,10 +43,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba.core import types as numba_types
 from numba.experimental import structref
 
-from .._jit import kernel
+from .._jit import RecordRefType, kernel
 from ..clock import monotonic_ns
 from ..control import apply_tracking_law
 from ..course import course_reference, distance_to_course
@@ -174,13 +173,9 @@ class HostState(NamedTuple):
     standby: np.ndarray  # (N, m) the previous plan's inputs, shifted (the fallback)
 
 
-
 @structref.register
-class HostRefType(numba_types.StructRef):
+class HostRefType(RecordRefType):
     """numba type of :class:`HostRef`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, numba_types.unliteral(typ)) for name, typ in fields)
 
 
 class HostRef(structref.StructRefProxy):

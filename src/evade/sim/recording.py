@@ -23,10 +23,9 @@ from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
-from numba.core import types as numba_types
 from numba.experimental import structref
 
-from .._jit import kernel
+from .._jit import RecordRefType, kernel
 
 
 @dataclass(frozen=True)
@@ -121,13 +120,9 @@ def allocate_recorder(sizes: dict) -> Recorder:
     return Recorder(**arrays)
 
 
-
 @structref.register
-class RecorderRefType(numba_types.StructRef):
+class RecorderRefType(RecordRefType):
     """numba type of :class:`RecorderRef`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, numba_types.unliteral(typ)) for name, typ in fields)
 
 
 class RecorderRef(structref.StructRefProxy):
@@ -146,6 +141,7 @@ def _new_recorder_ref(fields):
 def recorder_ref(rec: Recorder) -> RecorderRef:
     """The :class:`RecorderRef` of ``rec`` (its arrays shared, not copied)."""
     return _new_recorder_ref(tuple(rec))
+
 
 def host_view(rec: Recorder, host: int, steps: int) -> dict:
     """Host ``host``'s arrays, trimmed to ``steps`` periods flown: {series name: array}.

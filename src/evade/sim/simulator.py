@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -295,14 +296,17 @@ class Loop:
     strategy: str
     record_plans: bool
     mode_costs: tuple  # ModeCosts of each host
-    host_refs: tuple = ()  # HostRef of each host, the same arrays (what the kernels get)
-    rec_ref: object = None  # RecorderRef of rec, the same arrays (what the kernels get)
 
-    def __post_init__(self):
-        if not self.host_refs:
-            self.host_refs = tuple(host_ref(host) for host in self.hosts)
-        if self.rec_ref is None:
-            self.rec_ref = recorder_ref(self.rec)
+    @cached_property
+    def host_refs(self) -> tuple:
+        """The :class:`~evade.sim.loop.HostRef` of each host: the same arrays, as the
+        kernels get them."""
+        return tuple(host_ref(host) for host in self.hosts)
+
+    @cached_property
+    def rec_ref(self):
+        """The :class:`~evade.sim.recording.RecorderRef` of ``rec`` (the same arrays)."""
+        return recorder_ref(self.rec)
 
     def kernel_args(self) -> tuple:
         """The positional arguments of :func:`evade.sim.loop.fly`."""
