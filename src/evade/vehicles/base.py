@@ -200,7 +200,25 @@ def _resolve_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
     return world_frame
 plant_output = _dispatcher(_PLANT_KERNELS, "output")
 plant_lift = _dispatcher(_PLANT_KERNELS, "lift")
-plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative")
+
+
+def plant_derivative(params, x, u, wind, xdot):
+    """``xdot[:] = dx/dt`` of the registered continuous plant (compiled code only)."""
+    raise TypeError("plant_derivative is only callable from compiled code")
+
+
+# Inlined at the numba IR level: an integrator calls the derivative several times per
+# substep, and each call of a function with array arguments counts references to them.
+@overload(plant_derivative, inline="always")
+def _resolve_derivative(params, x, u, wind, xdot):
+    kernels = _DERIVATIVE_KERNELS.get(getattr(params, "instance_class", None))
+    if kernels is None:
+        return None
+    derivative = kernels["derivative"]
+
+    def implementation(params, x, u, wind, xdot):
+        derivative(params, x, u, wind, xdot)
+    return implementation
 
 
 def model_vjp(params, x, u, lam, gx, gu, A, B):

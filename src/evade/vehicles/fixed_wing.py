@@ -95,7 +95,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..errors import ConfigError, real_number
 from ..frames import FEET_PER_MINUTE, GRAVITY, KNOT
 from .base import (
@@ -642,7 +642,7 @@ def _drag(p, speed, load_factor):
     return p.parasite_drag * speed * speed + p.induced_drag * lift * lift / (speed * speed)
 
 
-@kernel
+@inline_kernel
 def fixed_wing_derivative(p, x, u, wind, xdot):
     """``xdot[:] = dx/dt`` (10,) of the fixed-wing plant with its autopilot (module doc).
 

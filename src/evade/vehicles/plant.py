@@ -90,7 +90,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..frames import GRAVITY
 from .base import (
     Plant,
@@ -192,7 +192,7 @@ def thrust_direction(phi, theta, psi):
             math.cos(theta) * cphi)
 
 
-@kernel
+@inline_kernel
 def r50_derivative(p, x, u, wind, xdot):
     """``xdot[:] = dx/dt`` (15,) of the R-50 plant with its autopilot (module doc).
 
