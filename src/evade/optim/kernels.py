@@ -166,9 +166,9 @@ def project_inputs(model, U):
 @kernel
 def shift_inputs(U):
     """Warm start: shift ``U`` one step earlier, repeating the last input."""
-    N = U.shape[0]
-    for k in range(N - 1):
-        U[k, :] = U[k + 1, :]
+    for k in range(U.shape[0] - 1):
+        for j in range(U.shape[1]):
+            U[k, j] = U[k + 1, j]
 
 
 @kernel

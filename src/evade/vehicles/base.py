@@ -123,57 +123,68 @@ def _check_params_class(params_class):
         raise TypeError(f"{params_class!r} must be a typing.NamedTuple subclass")
 
 
-def _dispatcher(registry, name):
-    """A generic function whose numba implementation is the registered kernel."""
+def _only_compiled(name):
+    raise TypeError(f"{name} is only callable from compiled code")
 
-    def generic(params, *args):
-        raise TypeError(f"{name} is only callable from compiled code")
 
-    generic.__name__ = f"model_{name}"
+def _dispatcher(registry, name, arity):
+    """A generic function of ``params`` and ``arity`` more arguments whose numba
+    implementation is the registered kernel ``name`` (none when the model registered
+    no such kernel: an optional one).
 
-    @overload(generic)
-    def _resolve(params, *args):
+    The implementation is inlined at the numba IR level (the reason for the fixed
+    arity: numba does not inline a ``*args`` function): the kernels are called once
+    per horizon step or integration stage, and each call of a function with array
+    arguments counts references to them.
+    """
+    def target(params):
         kernels = registry.get(getattr(params, "instance_class", None))
-        if kernels is None:
-            return None
-        target = kernels[name]
+        return None if kernels is None else kernels.get(name)
 
-        def implementation(params, *args):
-            return target(params, *args)
+    # numba requires the generic function, its typing function and the implementation
+    # to have the same arguments.
+    if arity == 1:
+        def generic(params, a):
+            _only_compiled(name)
 
-        return implementation
+        def resolve(params, a):
+            kernel = target(params)
+            return None if kernel is None else lambda params, a: kernel(params, a)
+    elif arity == 2:
+        def generic(params, a, b):
+            _only_compiled(name)
 
+        def resolve(params, a, b):
+            kernel = target(params)
+            return None if kernel is None else lambda params, a, b: kernel(params, a, b)
+    elif arity == 3:
+        def generic(params, a, b, c):
+            _only_compiled(name)
+
+        def resolve(params, a, b, c):
+            kernel = target(params)
+            return None if kernel is None else (
+                lambda params, a, b, c: kernel(params, a, b, c))
+    elif arity == 4:
+        def generic(params, a, b, c, d):
+            _only_compiled(name)
+
+        def resolve(params, a, b, c, d):
+            kernel = target(params)
+            return None if kernel is None else (
+                lambda params, a, b, c, d: kernel(params, a, b, c, d))
+    else:
+        raise ValueError(f"arity {arity} not supported")
+    generic.__name__ = f"model_{name}"
+    overload(generic, inline="always")(resolve)
     return generic
 
 
-def _optional_dispatcher(registry, name):
-    """Like :func:`_dispatcher` for an optional kernel: no implementation without it."""
-
-    def generic(params, *args):
-        raise TypeError(f"{name} is only callable from compiled code")
-
-    generic.__name__ = f"model_{name}"
-
-    @overload(generic)
-    def _resolve(params, *args):
-        kernels = registry.get(getattr(params, "instance_class", None))
-        if kernels is None or kernels.get(name) is None:
-            return None
-        target = kernels[name]
-
-        def implementation(params, *args):
-            return target(params, *args)
-
-        return implementation
-
-    return generic
-
-
-model_step = _dispatcher(_PLANNING_KERNELS, "step")
-model_jacobians = _dispatcher(_PLANNING_KERNELS, "jacobians")
-model_project = _dispatcher(_PLANNING_KERNELS, "project")
-model_track_velocity = _optional_dispatcher(_PLANNING_KERNELS, "track_velocity")
-plant_advance = _dispatcher(_PLANT_KERNELS, "advance")
+model_step = _dispatcher(_PLANNING_KERNELS, "step", 3)
+model_jacobians = _dispatcher(_PLANNING_KERNELS, "jacobians", 4)
+model_project = _dispatcher(_PLANNING_KERNELS, "project", 1)
+model_track_velocity = _dispatcher(_PLANNING_KERNELS, "track_velocity", 3)
+plant_advance = _dispatcher(_PLANT_KERNELS, "advance", 4)
 
 
 def model_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
@@ -183,7 +194,7 @@ def model_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
     raise TypeError("model_add_horizontal_accel is only callable from compiled code")
 
 
-@overload(model_add_horizontal_accel)
+@overload(model_add_horizontal_accel, inline="always")
 def _resolve_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
     kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
     if kernels is None:
@@ -198,27 +209,10 @@ def _resolve_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
         u[accel_inputs[0]] += ax
         u[accel_inputs[1]] += ay
     return world_frame
-plant_output = _dispatcher(_PLANT_KERNELS, "output")
-plant_lift = _dispatcher(_PLANT_KERNELS, "lift")
+plant_output = _dispatcher(_PLANT_KERNELS, "output", 2)
+plant_lift = _dispatcher(_PLANT_KERNELS, "lift", 2)
 
-
-def plant_derivative(params, x, u, wind, xdot):
-    """``xdot[:] = dx/dt`` of the registered continuous plant (compiled code only)."""
-    raise TypeError("plant_derivative is only callable from compiled code")
-
-
-# Inlined at the numba IR level: an integrator calls the derivative several times per
-# substep, and each call of a function with array arguments counts references to them.
-@overload(plant_derivative, inline="always")
-def _resolve_derivative(params, x, u, wind, xdot):
-    kernels = _DERIVATIVE_KERNELS.get(getattr(params, "instance_class", None))
-    if kernels is None:
-        return None
-    derivative = kernels["derivative"]
-
-    def implementation(params, x, u, wind, xdot):
-        derivative(params, x, u, wind, xdot)
-    return implementation
+plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative", 4)
 
 
 def model_vjp(params, x, u, lam, gx, gu, A, B):
@@ -226,7 +220,7 @@ def model_vjp(params, x, u, lam, gx, gu, A, B):
     raise TypeError("model_vjp is only callable from compiled code")
 
 
-@overload(model_vjp)
+@overload(model_vjp, inline="always")
 def _resolve_vjp(params, x, u, lam, gx, gu, A, B):
     kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
     if kernels is None:
@@ -259,7 +253,7 @@ def model_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
     raise TypeError("model_expansion is only callable from compiled code")
 
 
-@overload(model_expansion)
+@overload(model_expansion, inline="always")
 def _resolve_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
     kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
     if kernels is None:
@@ -318,7 +312,7 @@ def model_tangent(params, u, g, scale, P, C, w, z):
     raise TypeError("model_tangent is only callable from compiled code")
 
 
-@overload(model_tangent)
+@overload(model_tangent, inline="always")
 def _resolve_tangent(params, u, g, scale, P, C, w, z):
     kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
     if kernels is None:

@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..errors import ConfigError
 from ..frames import wrap_angle
 from .base import VehicleModel, register_planning_model
@@ -53,7 +53,7 @@ class RotorcraftPlanningParams(NamedTuple):
     max_yaw_rate: float  # rad/s
 
 
-@kernel
+@inline_kernel
 def rotorcraft_step(p, x, u, out):
     """Eq. (1): ``out = f(x, u)`` for the planning rotorcraft (see module doc)."""
     vx = x[3]
@@ -101,7 +101,7 @@ def rotorcraft_jacobians(p, x, u, A, B):
     B[8, 3] = p.dt
 
 
-@kernel
+@inline_kernel
 def rotorcraft_project(p, u):
     """Eq. (6): horizontal acceleration onto its disk, the rest onto their boxes."""
     norm = np.sqrt(u[0] * u[0] + u[1] * u[1])
@@ -113,7 +113,7 @@ def rotorcraft_project(p, u):
     u[3] = min(max(u[3], -p.max_yaw_rate), p.max_yaw_rate)
 
 
-@kernel
+@inline_kernel
 def rotorcraft_vjp(p, x, u, lam, gx, gu):
     """``gx = A^T lam`` (9,), ``gu = B^T lam`` (4,) using the sparsity of the Jacobians."""
     vx = x[3]
