@@ -14,6 +14,11 @@ The compiled solver calls only the generic functions below
 which dispatch on the class of the parameter record at compile time. A new
 vehicle therefore needs no change to the solver: see ``docs`` in the README
 ("Adding a vehicle") and :mod:`evade.vehicles.planning` for a complete example.
+The generic functions are inlined into their callers; a kernel compiled with
+:func:`evade._jit.inline_kernel` (``njit(inline="always")``) is inlined too, which
+saves the reference counting of its array arguments on every call (the built-in
+models do this for the kernels the horizon loops and the RK4 stages call), and an
+ordinary ``njit`` kernel is called.
 
 Planning-model kernels (discrete time, one MPC sample ``dt`` per step):
 
