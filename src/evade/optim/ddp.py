@@ -118,6 +118,7 @@ from .kernels import (
     STATUS_SMALL_DECREASE,
     STATUS_TIME_BUDGET,
     all_finite,
+    copy_into,
     costate_gradient,
     nonfinite_start,
     projected_gradient_norm,
@@ -815,21 +816,21 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
                          and alternative <= value + settings.armijo * slope
                          and (not accepted or alternative < trial))
         if accepted or gradient_step:
-            work.U_prev[:, :] = U
-            work.G_prev[:, :] = G
+            copy_into(work.U_prev, U)
+            copy_into(work.G_prev, G)
             if gradient_step:
-                U[:, :] = work.U_alt
-                X[:, :] = work.X_alt
+                copy_into(U, work.U_alt)
+                copy_into(X, work.X_alt)
                 value = alternative
                 counters[5] += 1.0
             else:
-                U[:, :] = work.U_trial
-                X[:, :] = work.X_trial
+                copy_into(U, work.U_trial)
+                copy_into(X, work.X_trial)
                 value = trial
             iterations += 1
             gradient_known = False
             if polished:
-                G[:, :] = work.G_trial
+                copy_into(G, work.G_trial)
                 pg_norm = trial_norm
                 gradient_known = True
                 tau = _spectral_step(U, G, work.U_prev, work.G_prev, scale, settings.step_min,

@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..clock import monotonic_ns
 from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient, weight_arrays
 from ..vehicles.base import model_project, model_step, model_vjp
@@ -161,6 +161,19 @@ def project_inputs(model, U):
     """Saturate every row of ``U`` (N, m) in place (eq. 6)."""
     for k in range(U.shape[0]):
         model_project(model, U[k])
+
+
+@inline_kernel
+def copy_into(dst, src):
+    """``dst[...] = src`` for two C-contiguous arrays of the same size, element by element
+    over their flat views (numba's slice assignment, which broadcasts, is about three
+    times slower on the solver's (N, m) and (N + 1, n) arrays)."""
+    if dst.size != src.size:
+        raise ValueError("copy_into: the arrays differ in size")
+    to = dst.reshape(-1)
+    source = src.reshape(-1)
+    for i in range(to.shape[0]):
+        to[i] = source[i]
 
 
 @kernel
@@ -324,8 +337,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         if stop >= 0 and not best_is_current:
             # the claim must hold for the iterate returned: go back to the best one
             # and go on from there with a monotone search
-            U[:, :] = work.U_best
-            X[:, :] = work.X_best
+            copy_into(U, work.U_best)
+            copy_into(X, work.X_best)
             value = best
             best_is_current = True
             memory = 1
@@ -389,20 +402,20 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         step = settings.step_max if sy <= 0.0 else min(max(ss / sy, settings.step_min),
                                                        settings.step_max)
         if trial > best and best_is_current:
-            work.U_best[:, :] = U
-            work.X_best[:, :] = X
+            copy_into(work.U_best, U)
+            copy_into(work.X_best, X)
             best_is_current = False
-        U[:, :] = work.U_trial
-        X[:, :] = work.X_trial
-        G[:, :] = work.gradient_new
+        copy_into(U, work.U_trial)
+        copy_into(X, work.X_trial)
+        copy_into(G, work.gradient_new)
         value = trial
         if value <= best:
             best = value
             best_is_current = True
         history[iterations % memory] = value
     if not best_is_current:
-        U[:, :] = work.U_best
-        X[:, :] = work.X_best
+        copy_into(U, work.U_best)
+        copy_into(X, work.X_best)
         value = best
         # the reported stationarity measure belongs to the returned iterate
         costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,

@@ -49,7 +49,7 @@ from .._jit import RecordRefType, kernel
 from ..clock import monotonic_ns
 from ..control import apply_tracking_law
 from ..course import course_reference, distance_to_course
-from ..optim.kernels import rollout_cost, shift_inputs
+from ..optim.kernels import copy_into, rollout_cost, shift_inputs
 from ..prediction import PREDICT_KALMAN, predict_bogeys, predict_spreads
 from ..sensing import detect_reports, extrapolate_reports, reset_truth_history, seed_kernel_rng
 from ..strategies.base import REPORT_ALERT, REPORT_FALLBACK, REPORT_SIZE, strategy_plan
@@ -347,7 +347,7 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
     pi = vehicle.position_index
     if k > 0:
         shift_inputs(host.U)  # warm start: the previous plan one step on
-    host.standby[:, :] = host.U
+    copy_into(host.standby, host.U)
     course_reference(host.course, host.position, dt, pi, vehicle.heading_index, host.x_ref,
                      host.u_ref)
     # the host's own previous plan, re-indexed to now: start point and supervision
@@ -369,12 +369,12 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
                                        entry, dt)
         else:
             entered = supervise(supervisor, host.mode_state, separation, dt)
-    host.obstacles[:, :, :] = host.predicted
+    copy_into(host.obstacles, host.predicted)
     host.report[REPORT_FALLBACK] = 0.0
     started = monotonic_ns()
     strategy_plan(strategy, guidance, vehicle, host, k, dt, host.x0, entered)
     host.period[PERIOD_STRATEGY_TIME] = (monotonic_ns() - started) * 1e-9
-    host.last_plan[:, :] = host.work.X
+    copy_into(host.last_plan, host.work.X)
     host.last_plan_step[0] = k
     best, _, _ = predicted_separation(host.work.X, pi, host.predicted, host.valid)
     host.period[PERIOD_SEPARATION] = separation
@@ -558,7 +558,7 @@ def step_period(settings, vehicles, guidances, strategies, supervisor, sensor, t
         actuate(vehicle, host, wind)
         _record_host_period(rec, h, k, vehicle, host)
     # every aircraft moves on together
-    world.previous[:, :] = world.positions
+    copy_into(world.previous, world.positions)
     for h in range(H):
         host = hosts[h]
         host.y[:] = host.y_next

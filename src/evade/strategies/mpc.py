@@ -15,7 +15,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..optim.ddp import make_ddp_workspace, solve_ddp
-from ..optim.kernels import STATUS_NONFINITE, solve_projected_gradient
+from ..optim.kernels import STATUS_NONFINITE, copy_into, solve_projected_gradient
 from ..optim.solver import input_scale
 from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume
 from .base import (
@@ -84,7 +84,7 @@ def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
         value, iterations, status, _, solve_time = solve_ddp(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,
             host.obstacles, host.valid, host.U, memory.ddp)
-        host.work.X[:, :] = memory.ddp.X
+        copy_into(host.work.X, memory.ddp.X)
     else:
         value, iterations, status, _, solve_time = solve_projected_gradient(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,
