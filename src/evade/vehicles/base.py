@@ -132,6 +132,12 @@ def _only_compiled(name):
     raise TypeError(f"{name} is only callable from compiled code")
 
 
+def _kernels_of(registry, params):
+    """The kernels registered for the numba type ``params`` of a parameter record (None
+    when its class registered none)."""
+    return registry.get(getattr(params, "instance_class", None))
+
+
 def _dispatcher(registry, name, arity):
     """A generic function of ``params`` and ``arity`` more arguments whose numba
     implementation is the registered kernel ``name`` (none when the model registered
@@ -143,7 +149,7 @@ def _dispatcher(registry, name, arity):
     arguments counts references to them.
     """
     def target(params):
-        kernels = registry.get(getattr(params, "instance_class", None))
+        kernels = _kernels_of(registry, params)
         return None if kernels is None else kernels.get(name)
 
     # numba requires the generic function, its typing function and the implementation
@@ -190,18 +196,21 @@ model_jacobians = _dispatcher(_PLANNING_KERNELS, "jacobians", 4)
 model_project = _dispatcher(_PLANNING_KERNELS, "project", 1)
 model_track_velocity = _dispatcher(_PLANNING_KERNELS, "track_velocity", 3)
 plant_advance = _dispatcher(_PLANT_KERNELS, "advance", 4)
+plant_output = _dispatcher(_PLANT_KERNELS, "output", 2)
+plant_lift = _dispatcher(_PLANT_KERNELS, "lift", 2)
+plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative", 4)
 
 
 def model_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
     """``u`` += the inputs of a horizontal acceleration ``(ax, ay)`` [m/s^2] at state ``x``
     (compiled code only; ``accel_inputs``: the model's two world-frame acceleration inputs,
     used when the model registers no ``add_horizontal_accel``)."""
-    raise TypeError("model_add_horizontal_accel is only callable from compiled code")
+    _only_compiled("model_add_horizontal_accel")
 
 
 @overload(model_add_horizontal_accel, inline="always")
 def _resolve_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
-    kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
+    kernels = _kernels_of(_PLANNING_KERNELS, params)
     if kernels is None:
         return None
     target = kernels.get("add_horizontal_accel")
@@ -214,20 +223,16 @@ def _resolve_add_horizontal_accel(params, x, ax, ay, u, accel_inputs):
         u[accel_inputs[0]] += ax
         u[accel_inputs[1]] += ay
     return world_frame
-plant_output = _dispatcher(_PLANT_KERNELS, "output", 2)
-plant_lift = _dispatcher(_PLANT_KERNELS, "lift", 2)
-
-plant_derivative = _dispatcher(_DERIVATIVE_KERNELS, "derivative", 4)
 
 
 def model_vjp(params, x, u, lam, gx, gu, A, B):
     """``gx = A^T lam``, ``gu = B^T lam`` (compiled code only; ``A``, ``B`` are scratch)."""
-    raise TypeError("model_vjp is only callable from compiled code")
+    _only_compiled("model_vjp")
 
 
 @overload(model_vjp, inline="always")
 def _resolve_vjp(params, x, u, lam, gx, gu, A, B):
-    kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
+    kernels = _kernels_of(_PLANNING_KERNELS, params)
     if kernels is None:
         return None
     vjp = kernels["vjp"]
@@ -255,12 +260,12 @@ def _resolve_vjp(params, x, u, lam, gx, gu, A, B):
 def model_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
     """The backward-pass products of ``expansion`` (compiled code only; ``A``, ``B``,
     ``W`` are scratch for the dense fallback)."""
-    raise TypeError("model_expansion is only callable from compiled code")
+    _only_compiled("model_expansion")
 
 
 @overload(model_expansion, inline="always")
 def _resolve_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
-    kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
+    kernels = _kernels_of(_PLANNING_KERNELS, params)
     if kernels is None:
         return None
     expansion = kernels.get("expansion")
@@ -314,12 +319,12 @@ def _resolve_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
 def model_tangent(params, u, g, scale, P, C, w, z):
     """The active input constraints of ``tangent`` (compiled code only; ``scale`` (m,)
     is the typical input magnitude, ``w``, ``z`` (m,) scratch for the fallback)."""
-    raise TypeError("model_tangent is only callable from compiled code")
+    _only_compiled("model_tangent")
 
 
 @overload(model_tangent, inline="always")
 def _resolve_tangent(params, u, g, scale, P, C, w, z):
-    kernels = _PLANNING_KERNELS.get(getattr(params, "instance_class", None))
+    kernels = _kernels_of(_PLANNING_KERNELS, params)
     if kernels is None:
         return None
     tangent = kernels.get("tangent")
