@@ -32,9 +32,16 @@ profile decides and the scenario leaves unset takes the profile's value.
       ``tie_release_m``);
     * EVASION weighs vertical and horizontal route deviation alike, so the
       planner climbs or descends wherever that buys separation.
-
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
     flight test's safety measure).
+
+``daa-escape`` (experimental)
+    ``daa`` with the escape seeds of :mod:`evade.strategies.mpc` on
+    (``escape_directions = 8``): while the plan enters the volume, the solver starts
+    from the cheapest of the shifted plan and full-authority escapes (8 horizontal
+    directions or none, each with full climb, level or full descent), since eq. (4)
+    is not convex. Not the default: before a track settles, the seeds' vertical
+    sense can pre-empt the co-altitude tie rule above.
 
 Why ``daa`` is the default: with the paper's settings the planner aims at
 sigma_a = 10 m, inside the sNMAC's 15.24 m radius, and escapes almost only
@@ -68,6 +75,7 @@ class Profile:
     tie_vertical_offset: float  # m, downward displacement of a vertically tied prediction
     evasion_position: tuple  # EVASION position weights (x, y, z) [1/m^2]
     critical_gain_factor: float  # proximity gain multiplier when the plan enters the volume
+    escape_directions: int  # horizontal directions of the escape seeds (0: no seeding)
 
 
 PROFILES: dict[str, Profile] = {
@@ -77,7 +85,7 @@ PROFILES: dict[str, Profile] = {
         volume_shaped=False, volume_margin=0.0, volume_power=1.0, inflation=0.0,
         alert_time_s=0.0, vertical_tie=False, settle_detections=0, settle_velocity_std=0.0,
         tie_release_m=0.0, tie_climb=0.0, tie_vertical_offset=0.0,
-        evasion_position=(0.05, 0.05, 0.2), critical_gain_factor=3.0),
+        evasion_position=(0.05, 0.05, 0.2), critical_gain_factor=3.0, escape_directions=0),
     "daa": Profile(
         name="daa", description="built for the sNMAC cylinder: volume-shaped penalty, "
                                 "uncertainty inflation, time-based alerting, vertical "
@@ -85,8 +93,12 @@ PROFILES: dict[str, Profile] = {
         volume_shaped=True, volume_margin=0.35, volume_power=2.0, inflation=1.0,
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
-        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0),
+        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=0),
 }
+PROFILES["daa-escape"] = Profile(**{
+    **PROFILES["daa"].__dict__, "name": "daa-escape", "escape_directions": 8,
+    "description": "daa with the MPC's escape seeds (experimental: the seeds' vertical "
+                   "sense can pre-empt the co-altitude tie rule before the track settles)"})
 """The profiles by name (module doc)."""
 
 DEFAULT_PROFILE = "daa"
@@ -112,6 +124,7 @@ def resolve(scenario) -> dict:
     for name, value in (("volume_margin", planner.volume_margin),
                         ("volume_power", planner.volume_power),
                         ("inflation", planner.inflation),
+                        ("escape_directions", planner.escape_directions),
                         ("alert_time_s", supervisor.alert_time_s),
                         ("vertical_tie", supervisor.vertical_tie),
                         ("settle_detections", supervisor.settle_detections),

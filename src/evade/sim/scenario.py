@@ -327,6 +327,7 @@ class PlannerSpec(_Strict):
         None  # 1, or >= 2
     inflation: Annotated[float, _Number, Field(ge=0, le=10, allow_inf_nan=False)] | None = \
         None  # sigmas of prediction uncertainty added
+    escape_directions: Integer(0, 64) | None = None  # horizontal escape seeds (0: none)
 
 
 class SupervisorSpec(_Strict):
@@ -400,7 +401,7 @@ class Scenario(_Strict):
     seed: Integer(0, 2**63 - 1) = 0
     avoidance: Flag = True  # False: fly the course without evading (strategy "none")
     strategy: Text(100) = "mpc"  # the avoidance strategy (evade.strategies), when avoidance
-    profile: Literal["paper", "daa"] = "daa"  # the behaviour profile (evade.profiles)
+    profile: Literal["paper", "daa", "daa-escape"] = "daa"  # the behaviour profile (evade.profiles)
     volume: Text(100) | tuple[Length, Length] = "snmac"  # the protected volume (evade.volumes)
     stop_at_collision: Flag = True  # False: fly on through a collision (campaign statistics)
     host: HostSpec = HostSpec()

@@ -370,7 +370,8 @@ def _supervisor_params(scenario: Scenario, model, behaviour, costs):
                      altitude_floor=float(costs.evasion.altitude_floor),
                      settle_detections=float(behaviour["settle_detections"]),
                      settle_velocity_std=float(behaviour["settle_velocity_std"]),
-                     tie_release=float(behaviour["tie_release_m"]))
+                     tie_release=float(behaviour["tie_release_m"]),
+                     escape_directions=float(behaviour["escape_directions"]))
     return default_supervisor_params(
         caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
         release_margin=sup.release_margin, release_hold=sup.release_hold,

@@ -5,6 +5,20 @@ the proximity term of eq. (8) over every tracked intruder's prediction and its
 gain multiplied while the predicted separation is below sigma_a (the critical
 flag of the supervisor); the head-on tie-break of :mod:`evade.supervisor`
 acts in EVASION. The solver warm-starts from the previous plan shifted one step.
+
+Escape seeds (the daa profile, ``supervisor.escape_directions > 0``): eq. (4) is not
+convex, and a local solver started from the shifted plan stays on that plan's side of
+the intruder and in its vertical sense. In every period in which the plan enters the
+protected volume (the critical flag; a young track's prediction changes from one
+period to the next as it settles), the warm start is compared, by the cost V of
+eq. (4) it would have, with full-authority escapes held until the plan's
+last predicted closest approach to an intruder: the horizontal acceleration at its
+limit in ``escape_directions`` directions equally spaced from the course, or none,
+each with full climb, the warm start's own vertical input, or full descent. The
+solver starts from the cheapest of them, so the planner commits to the escape (side
+and vertical sense) that its own cost prefers, not to whichever its previous plan
+happened to lean towards. A latched tie-break keeps its say: only its vertical sense,
+and no leftward direction while a lateral tie holds.
 """
 
 from __future__ import annotations
@@ -15,9 +29,10 @@ import numpy as np
 
 from .._jit import kernel
 from ..optim.ddp import make_ddp_workspace, solve_ddp
-from ..optim.kernels import STATUS_NONFINITE, copy_into, solve_projected_gradient
+from ..optim.kernels import STATUS_NONFINITE, copy_into, rollout_cost, solve_projected_gradient
 from ..optim.solver import input_scale
 from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume
+from ..vehicles.base import model_add_horizontal_accel, model_project
 from .base import (
     ALERT_NONE,
     ALERT_RESOLVING,
@@ -55,6 +70,106 @@ class MpcMemory(NamedTuple):
     ddp: object  # DDPWorkspace (horizon N with the ddp solver, 1 otherwise)
 
 
+_FULL_AUTHORITY = 1.0e3  # m/s^2 and m/s: a demand the projection of eq. (6) saturates
+
+
+@kernel
+def _last_closest_approach(plan, position_index, obstacles, valid):
+    """The latest of the steps at which the plan comes closest to each valid prediction
+    (-1 with none valid): the escape seeds hold until the last intruder has passed."""
+    last = -1
+    steps = min(plan.shape[0], obstacles.shape[1])
+    for l in range(obstacles.shape[0]):
+        if not valid[l]:
+            continue
+        best = np.inf
+        best_step = 0
+        for k in range(steps):
+            dx = plan[k, position_index[0]] - obstacles[l, k, 0]
+            dy = plan[k, position_index[1]] - obstacles[l, k, 1]
+            dz = plan[k, position_index[2]] - obstacles[l, k, 2]
+            d = dx * dx + dy * dy + dz * dz
+            if d < best:
+                best = d
+                best_step = k
+        last = max(last, best_step)
+    return last
+
+
+@kernel
+def _latched_sense(vertical):
+    """The vertical sense of a latched vertical tie (+1 climb, -1 descend, 0 none)."""
+    for value in vertical:
+        if value != 0.0:
+            return value
+    return 0.0
+
+
+@kernel
+def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, position_index,
+                velocity_index, accel_inputs, sense, keep_right, U_try, X_try, U_keep,
+                X_base):
+    """Start the solve from the cheapest escape seed (module doc); return True when a
+    seed replaced the warm start ``U`` (N, m). ``U_try``, ``X_try``, ``U_keep`` and
+    ``X_base`` (the warm start's states) are scratch of the solver's shapes (the
+    solver's trial and best-iterate arrays, free before the solve). The seeds keep to the
+    right-of-way rule of :mod:`evade.supervisor`: with a vertical tie latched (``sense``
+    +1 climb, -1 descend, 0 none) only that vertical sense is tried, and with a lateral
+    tie latched (``keep_right``) no direction with a leftward component."""
+    directions = int(params.escape_directions)
+    best = rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X_base)
+    if not np.isfinite(best):
+        return False
+    hold = _last_closest_approach(X_base, position_index, obstacles, valid)
+    if hold < 0:
+        return False
+    hold = min(max(hold, 1), U.shape[0])
+    vx = x_ref[0, velocity_index[0]]
+    vy = x_ref[0, velocity_index[1]]
+    speed = np.sqrt(vx * vx + vy * vy)
+    if speed < 1e-6:
+        vx = X_base[0, velocity_index[0]]
+        vy = X_base[0, velocity_index[1]]
+        speed = np.sqrt(vx * vx + vy * vy)
+    ahead_x, ahead_y = (vx / speed, vy / speed) if speed >= 1e-6 else (1.0, 0.0)
+    climb = int(params.climb_input)
+    senses = 3 if climb >= 0 and model.max_climb > 0.0 else 1
+    replaced = False
+    for option in range(senses):
+        vertical = 0.0 if option == 0 else (1.0 if option == 1 else -1.0)
+        if vertical != 0.0 and sense != 0.0 and vertical != sense:
+            continue
+        for d in range(directions + 1):
+            if d == directions and option == 0:
+                continue  # no horizontal and no vertical change: the warm start itself
+            angle = 2.0 * np.pi * d / max(directions, 1)
+            if keep_right and d < directions and np.sin(angle) < -1e-9:
+                continue
+            copy_into(U_try, U)
+            ax = 0.0
+            ay = 0.0
+            if d < directions:
+                # angle measured from the course towards the right
+                ax = _FULL_AUTHORITY * (np.cos(angle) * ahead_x + np.sin(angle) * ahead_y)
+                ay = _FULL_AUTHORITY * (np.cos(angle) * ahead_y - np.sin(angle) * ahead_x)
+            for k in range(hold):
+                if d < directions:
+                    model_add_horizontal_accel(model, X_base[k], ax, ay, U_try[k],
+                                               accel_inputs)
+                if vertical != 0.0:
+                    U_try[k, climb] = vertical * _FULL_AUTHORITY
+                model_project(model, U_try[k])
+            value = rollout_cost(model, cost, x0, U_try, x_ref, u_ref, obstacles, valid,
+                                 X_try)
+            if value < best:
+                best = value
+                copy_into(U_keep, U_try)
+                replaced = True
+    if replaced:
+        copy_into(U, U_keep)
+    return replaced
+
+
 @kernel
 def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
     """One MPC period (module doc); writes ``host.U``, ``host.work.X`` and the report."""
@@ -80,6 +195,13 @@ def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
         cost = params.costs.critical if host.mode_state[1] == 1.0 else params.costs.evasion
     else:
         cost = params.costs.normal
+    if evading and host.mode_state[1] == 1.0 and params.supervisor.escape_directions > 0.0:
+        work = host.work
+        seed_escape(params.supervisor, vehicle.planning, cost, x0, host.U, host.x_ref,
+                    host.u_ref, host.obstacles, host.valid, vehicle.position_index,
+                    vehicle.velocity_index, vehicle.accel_inputs, _latched_sense(memory.vertical),
+                    bool(memory.tie_latched.any()), work.U_trial,
+                    work.X_trial, work.U_best, work.X_best)
     if params.solver_kind == SOLVER_DDP:
         value, iterations, status, _, solve_time = solve_ddp(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,
