@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from evade.cost import build_cost
-from evade.optim.kernels import rollout_cost
+from evade.optim.kernels import rollout_cost, rollout_cost_within
 from evade.profiles import PROFILES
 from evade.sim import builtin_scenario, simulate
 from evade.strategies.mpc import seed_escape
@@ -53,6 +53,18 @@ def _seed(x0, U, x_ref, u_ref, obstacles, valid, params=PARAMS, model=MODEL.para
 def _cost(x0, U, x_ref, u_ref, obstacles, valid):
     return rollout_cost(MODEL.params, COST, x0, U, x_ref, u_ref, obstacles, valid,
                         np.zeros((N + 1, x0.shape[0])))
+
+
+def test_the_bounded_rollout_is_the_rollout_or_inf():
+    x0, U, x_ref, u_ref, obstacles, valid = _problem()
+    X = np.zeros((N + 1, x0.shape[0]))
+    full = _cost(x0, U, x_ref, u_ref, obstacles, valid)
+    assert rollout_cost_within(MODEL.params, COST, x0, U, x_ref, u_ref, obstacles, valid, X,
+                               full) == full  # bit for bit: the same sum in the same order
+    assert rollout_cost_within(MODEL.params, COST, x0, U, x_ref, u_ref, obstacles, valid, X,
+                               np.inf) == full
+    assert rollout_cost_within(MODEL.params, COST, x0, U, x_ref, u_ref, obstacles, valid, X,
+                               np.nextafter(full, 0.0)) == np.inf
 
 
 def test_a_cheaper_escape_replaces_a_warm_start_flying_into_the_intruder():

@@ -112,18 +112,35 @@ def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) -> W
     )
 
 
-@kernel
-def rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
-    """Roll eq. (1) forward from ``x0`` under ``U`` into ``X``; return V of eq. (4)."""
+@inline_kernel
+def _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
+    """:func:`rollout_cost`, stopping with ``inf`` once the running sum exceeds ``bound``."""
     N = U.shape[0]
     q, r, qf = weight_arrays(cost)
     X[0, :] = x0
     value = 0.0
     for k in range(N):
         value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k)
+        if value > bound:
+            return np.inf
         model_step(model, X[k], U[k], X[k + 1])
     value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N)
-    return value
+    return np.inf if value > bound else value
+
+
+@kernel
+def rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
+    """Roll eq. (1) forward from ``x0`` under ``U`` into ``X``; return V of eq. (4)."""
+    return _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, np.inf)
+
+
+@kernel
+def rollout_cost_within(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
+    """:func:`rollout_cost`, but ``inf`` as soon as the cost is known to exceed ``bound``
+    (every term of eq. (5) is non-negative, so the running sum only grows); ``X`` is
+    then complete only up to the step reached. Comparing candidates against the best so
+    far, this picks the same one as full rollouts, with less work."""
+    return _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound)
 
 
 @kernel

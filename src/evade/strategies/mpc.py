@@ -29,7 +29,13 @@ import numpy as np
 
 from .._jit import kernel
 from ..optim.ddp import make_ddp_workspace, solve_ddp
-from ..optim.kernels import STATUS_NONFINITE, copy_into, rollout_cost, solve_projected_gradient
+from ..optim.kernels import (
+    STATUS_NONFINITE,
+    copy_into,
+    rollout_cost,
+    rollout_cost_within,
+    solve_projected_gradient,
+)
 from ..optim.solver import input_scale
 from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume
 from ..vehicles.base import model_add_horizontal_accel, model_project
@@ -159,8 +165,8 @@ def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, posi
                 if vertical != 0.0:
                     U_try[k, climb] = vertical * _FULL_AUTHORITY
                 model_project(model, U_try[k])
-            value = rollout_cost(model, cost, x0, U_try, x_ref, u_ref, obstacles, valid,
-                                 X_try)
+            value = rollout_cost_within(model, cost, x0, U_try, x_ref, u_ref, obstacles,
+                                        valid, X_try, best)
             if value < best:
                 best = value
                 copy_into(U_keep, U_try)
