@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import kernel
+from ._jit import inline_kernel, kernel
 from .cost import CostWeights
 from .vehicles.base import model_add_horizontal_accel, model_project
 
@@ -188,6 +188,23 @@ def supervise(params, state, separation, dt):
     return entered
 
 
+@inline_kernel
+def course_direction(x_ref, plan, velocity_index):
+    """``(ahead_x, ahead_y, speed)``: the unit horizontal direction of the course (the
+    reference velocity at step 0, else the plan's) and that speed [m/s]; ``(1, 0, speed)``
+    when both are below 1e-6 m/s."""
+    vx = x_ref[0, velocity_index[0]]
+    vy = x_ref[0, velocity_index[1]]
+    speed = np.sqrt(vx * vx + vy * vy)
+    if speed < 1e-6:
+        vx = plan[0, velocity_index[0]]
+        vy = plan[0, velocity_index[1]]
+        speed = np.sqrt(vx * vx + vy * vy)
+    if speed < 1e-6:
+        return 1.0, 0.0, speed
+    return vx / speed, vy / speed, speed
+
+
 @kernel
 def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_index,
                       accel_inputs, obstacles, valid, seed, latched, standoff):
@@ -205,17 +222,9 @@ def break_head_on_tie(params, model, plan, U, x_ref, position_index, velocity_in
     """
     if params.tie_accel <= 0.0 and params.tie_offset <= 0.0 and params.standoff_offset <= 0.0:
         return False
-    vx = x_ref[0, velocity_index[0]]
-    vy = x_ref[0, velocity_index[1]]
-    speed = np.sqrt(vx * vx + vy * vy)
+    ahead_x, ahead_y, speed = course_direction(x_ref, plan, velocity_index)
     if speed < 1e-6:
-        vx = plan[0, velocity_index[0]]
-        vy = plan[0, velocity_index[1]]
-        speed = np.sqrt(vx * vx + vy * vy)
-        if speed < 1e-6:
-            return False
-    ahead_x = vx / speed
-    ahead_y = vy / speed
+        return False
     right_x = ahead_y
     right_y = -ahead_x
     p0 = position_index[0]
@@ -361,17 +370,9 @@ def break_tie_volume(params, model, plan, U, x_ref, position_index, velocity_ind
     entering EVASION, the warm start seeded with a climb (or descent) of
     ``tie_climb``. Returns True when the rule acted.
     """
-    vx = x_ref[0, velocity_index[0]]
-    vy = x_ref[0, velocity_index[1]]
-    speed = np.sqrt(vx * vx + vy * vy)
+    ahead_x, ahead_y, speed = course_direction(x_ref, plan, velocity_index)
     if speed < 1e-6:
-        vx = plan[0, velocity_index[0]]
-        vy = plan[0, velocity_index[1]]
-        speed = np.sqrt(vx * vx + vy * vy)
-        if speed < 1e-6:
-            return False
-    ahead_x = vx / speed
-    ahead_y = vy / speed
+        return False
     right_x = ahead_y
     right_y = -ahead_x
     p0 = position_index[0]

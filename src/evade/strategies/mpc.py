@@ -6,7 +6,7 @@ gain multiplied while the predicted separation is below sigma_a (the critical
 flag of the supervisor); the head-on tie-break of :mod:`evade.supervisor`
 acts in EVASION. The solver warm-starts from the previous plan shifted one step.
 
-Escape seeds (the daa profile, ``supervisor.escape_directions > 0``): eq. (4) is not
+Escape seeds (the daa-escape profile, ``planner.escape_directions > 0``): eq. (4) is not
 convex, and a local solver started from the shifted plan stays on that plan's side of
 the intruder and in its vertical sense. In every period in which the plan enters the
 protected volume (the critical flag; a young track's prediction changes from one
@@ -37,7 +37,7 @@ from ..optim.kernels import (
     solve_projected_gradient,
 )
 from ..optim.solver import input_scale
-from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume
+from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume, course_direction
 from ..vehicles.base import model_add_horizontal_accel, model_project
 from .base import (
     ALERT_NONE,
@@ -130,14 +130,7 @@ def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, posi
     if hold < 0:
         return False
     hold = min(max(hold, 1), U.shape[0])
-    vx = x_ref[0, velocity_index[0]]
-    vy = x_ref[0, velocity_index[1]]
-    speed = np.sqrt(vx * vx + vy * vy)
-    if speed < 1e-6:
-        vx = X_base[0, velocity_index[0]]
-        vy = X_base[0, velocity_index[1]]
-        speed = np.sqrt(vx * vx + vy * vy)
-    ahead_x, ahead_y = (vx / speed, vy / speed) if speed >= 1e-6 else (1.0, 0.0)
+    ahead_x, ahead_y, _ = course_direction(x_ref, X_base, velocity_index)
     climb = int(params.climb_input)
     senses = 3 if climb >= 0 and model.max_climb > 0.0 else 1
     replaced = False
