@@ -58,23 +58,56 @@ def _tie(X, U, obstacles, settled=True, seed=True, latched=None, vertical=None):
     return acted, latched, vertical
 
 
-def test_a_co_altitude_tie_climbs_when_at_or_below_the_intruder():
-    for dz in (0.0, 0.6):  # the intruder level with the host, or just above it
-        X, U = _plan(altitude=10.0)
-        obstacles = _bogey(dz=dz)
+def test_a_co_altitude_tie_climbs_when_the_climb_clears_more():
+    """The R-50 climbs at 3 m/s and descends at 2 m/s: from level flight the climb
+    leaves more vertical separation at the closest approach whether the intruder is
+    level, just above or just below, with or without room to descend."""
+    for altitude, dz in ((10.0, 0.0), (10.0, 0.6), (30.0, 0.0), (30.0, -0.6)):
+        X, U = _plan(altitude=altitude)
+        obstacles = _bogey(dz=dz, altitude=altitude)
         acted, latched, vertical = _tie(X, U, obstacles)
-        assert acted and latched[0] and vertical[0] == 1.0
+        assert acted and latched[0] and vertical[0] == 1.0, (altitude, dz)
         assert np.all(U[:5, 2] > 0.0)  # the warm start climbs
-        assert obstacles[0, 0, 2] == pytest.approx(10.0 + dz - 2.0)  # shown below, pushed up
+        # shown below, pushed up
+        assert obstacles[0, 0, 2] == pytest.approx(altitude + dz - 2.0)
 
 
-def test_a_tie_descends_only_when_above_with_room_over_the_floor():
-    X, U = _plan(altitude=30.0)
-    acted, latched, vertical = _tie(X, U, _bogey(dz=-0.6, altitude=30.0))
-    assert vertical[0] == -1.0 and np.all(U[:5, 2] < 0.0)
-    X, U = _plan(altitude=10.0)  # 7 m over the 3 m floor: less than the volume plus offset
-    _, _, vertical = _tie(X, U, _bogey(dz=-0.6, altitude=10.0))
+def _descending(altitude, rate):
+    """:func:`_plan` with the host descending at ``rate`` [m/s] now, and a warm start
+    that levels off (so the plan still meets the intruder co-altitude)."""
+    X, U = _plan(altitude=altitude)
+    X[0, 5] = -rate
+    return X, U
+
+
+def test_a_host_already_descending_away_keeps_descending_with_room():
+    """Descending at the 2 m/s limit with the intruder level and 1.15 s to go:
+    reversing into the 3 m/s climb costs the lag and the speed already gained, so the
+    descent clears more. With 2.3 s to go the faster climb makes up for the reversal."""
+    X, U = _descending(30.0, 2.0)
+    acted, latched, vertical = _tie(X, U, _bogey(dz=0.0, altitude=30.0, start=15.0))
+    assert latched[0] and vertical[0] == -1.0 and np.all(U[:5, 2] < 0.0)
+    X, U = _descending(30.0, 2.0)
+    _, _, vertical = _tie(X, U, _bogey(dz=0.0, altitude=30.0, start=30.0))
     assert vertical[0] == 1.0
+    # over a floor 7 m below: no room to descend through the volume, so climb
+    X, U = _descending(10.0, 2.0)
+    _, _, vertical = _tie(X, U, _bogey(dz=0.0, altitude=10.0, start=15.0))
+    assert vertical[0] == 1.0
+
+
+def test_a_vehicle_that_descends_faster_descends_only_with_room():
+    """With a 1 m/s climb and a 4 m/s descent the descent wins from level flight,
+    above or below the intruder, but only with room over the floor."""
+    quick_down = MODEL.params._replace(max_climb=1.0, max_descent=4.0)
+    for altitude, dz, expected in ((30.0, 0.5, -1.0), (30.0, -0.5, -1.0),
+                                   (10.0, 0.5, 1.0)):
+        X, U = _plan(altitude=altitude)
+        latched, vertical, standoff = np.zeros(1, bool), np.zeros(1), np.zeros(1, bool)
+        break_tie_volume(PARAMS, quick_down, X, U, X.copy(), (0, 1, 2), (3, 4, 5), (0, 1),
+                         _bogey(dz=dz, altitude=altitude), np.ones(1, bool),
+                         np.ones(1, bool), True, latched, vertical, standoff)
+        assert vertical[0] == expected, (altitude, dz)
 
 
 def test_no_vertical_tie_without_climb_authority_or_when_clear_vertically():
@@ -133,8 +166,11 @@ def test_supervise_alerts_on_a_predicted_entry_and_sets_the_critical_flag():
     assert state[0] != MODE_EVASION
 
 
-@pytest.mark.parametrize("altitude, dz, up", [(10.0, 0.0, True), (30.0, -0.5, False)])
+@pytest.mark.parametrize("altitude, dz, up", [(10.0, 0.0, True), (30.0, -0.5, True),
+                                              (30.0, 0.5, True)])
 def test_the_daa_head_on_leaves_the_volume_vertically(altitude, dz, up):
+    """The R-50's 3 m/s climb clears the volume sooner than its 2 m/s descent, with the
+    intruder level, 0.5 m below or 0.5 m above (the climb then crosses its height)."""
     scenario = builtin_scenario("head-on").with_changes(**{
         "host.altitude": altitude, "planner.time_budget_ms": 0.0,
         "bogeys": [{"speed": 10.0, "vertical_offset_m": dz, "start_range_m": 90.0}]})

@@ -57,7 +57,9 @@ class NumpyKF:
             else:
                 self.active = True
                 self.x = np.concatenate([z, np.zeros(3)])
-                self.P = np.diag([self.r**2] * 3 + [self.p.initial_velocity_std**2] * 3)
+                v, vz = self.p.initial_velocity_std, self.p.initial_vertical_velocity_std
+                vz = v if math.isnan(vz) else vz
+                self.P = np.diag([self.r**2] * 3 + [v**2] * 2 + [vz**2])
             self.last_seen = t
         elif self.active and t - self.last_seen > self.p.drop_after:
             self.active = False
@@ -119,6 +121,36 @@ def test_track_starts_on_first_detection():
     np.testing.assert_array_equal(tab.previous_measurement[0], z[0])
     np.testing.assert_array_equal(tab.last_measurement[0], z2[0])
     assert tab.state[0, 3] > 5.0  # moving +x at about 10 m/s after one update
+
+
+def test_vertical_velocity_prior():
+    """A new track's vertical velocity sigma is its own (NaN: the horizontal one), so a
+    young track's vertical velocity follows two noisy fixes less: two fixes 0.4 m apart
+    vertically in 40 ms (10 m/s apparent; 0.2 m noise) give 3.3 m/s with a 5 m/s prior,
+    against 8.9 m/s with the 20 m/s one, and the reference filter agrees."""
+    z = np.array([[0.0, 0.0, 10.0]])
+    z2 = np.array([[0.4, 0.0, 10.4]])
+    estimates = {}
+    for vertical in (math.nan, 5.0):
+        params = TrackerParams(1.0, 0.2, 20.0, 1.0, vertical)
+        assert validate_tracker_params(params).initial_vertical_velocity_std is not None
+        tab = new_track_table(1)
+        update_tracks(params, tab, 0.0, DT, np.array([True]), z)
+        expected = 20.0 if math.isnan(vertical) else vertical
+        np.testing.assert_allclose(np.diag(tab.covariance[0]),
+                                   [0.04] * 3 + [400.0] * 2 + [expected**2])
+        update_tracks(params, tab, DT, DT, np.array([True]), z2)
+        reference = NumpyKF(params)
+        reference.step(0.0, DT, True, z[0])
+        reference.step(DT, DT, True, z2[0])
+        np.testing.assert_allclose(tab.state[0], reference.x, rtol=1e-12, atol=1e-12)
+        estimates[expected] = tab.state[0]
+    # horizontal unchanged by the vertical prior; vertical shrunk towards zero
+    assert estimates[5.0][3] == pytest.approx(estimates[20.0][3])
+    assert estimates[20.0][5] == pytest.approx(0.4 * 16.0 / 0.72, rel=1e-3)
+    assert estimates[5.0][5] == pytest.approx(0.4 * 1.0 / 0.12, rel=1e-3)
+    with pytest.raises(ConfigError, match="initial_vertical_velocity_std"):
+        validate_tracker_params(TrackerParams(1.0, 0.2, 20.0, 1.0, -1.0))
 
 
 def test_noiseless_start_floors_measurement_std():

@@ -23,13 +23,22 @@ profile decides and the scenario leaves unset takes the profile's value.
     * alerting is time-based as well as distance-based: EVASION starts when the
       plan is predicted to enter the grown volume within ``alert_time_s``, or
       within sigma_c; the critical gain acts when the plan enters it;
-    * a co-altitude tie is broken vertically as well as laterally (climb when
-      at or below the intruder's height, descend only when above it with room
-      over the floor), and the tie latches only on a settled track
-      (``settle_detections`` detections, velocity sigma below
+    * a co-altitude tie is broken vertically as well as laterally, in the sense
+      that leaves more vertical separation at the closest approach when held at
+      the vehicle's climb or descent limit from its present vertical speed (the
+      climb on a draw; descent only with room over the floor:
+      :func:`evade.supervisor.vertical_escape_sense`), and the tie latches only
+      on a settled track (``settle_detections`` detections, velocity sigma below
       ``settle_velocity_std``) and lets go when the latched geometry no longer
       holds (the intruder's predicted pass clears the course line by more than
       ``tie_release_m``);
+    * a new track's vertical velocity starts at a 5 m/s sigma, not the
+      horizontal 20 m/s (``track_vertical_velocity_std``): aircraft climb and
+      descend far slower than they fly, and with the horizontal prior a young
+      track's vertical velocity follows its first two noisy fixes (with 0.25 m
+      of laser noise their difference over 40 ms is uncertain by 9 m/s), and the
+      planner's vertical sense flips with the noise in the little warning a 50 m
+      sensor gives;
     * EVASION weighs vertical and horizontal route deviation alike, so the
       planner climbs or descends wherever that buys separation.
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
@@ -40,8 +49,10 @@ profile decides and the scenario leaves unset takes the profile's value.
     (``escape_directions = 8``): while the plan enters the volume, the solver starts
     from the cheapest of the shifted plan and full-authority escapes (8 horizontal
     directions or none, each with full climb, level or full descent), since eq. (4)
-    is not convex. Not the default: before a track settles, the seeds' vertical
-    sense can pre-empt the co-altitude tie rule above.
+    is not convex. Before a track settles the seeds choose the vertical sense their
+    cost prefers, which the co-altitude tie rule, once latched, then keeps. Not yet
+    the default: it costs 15-20 % of the campaign throughput (the README's campaign
+    section gives both on the same encounters).
 
 Why ``daa`` is the default: with the paper's settings the planner aims at
 sigma_a = 10 m, inside the sNMAC's 15.24 m radius, and escapes almost only
@@ -76,6 +87,8 @@ class Profile:
     evasion_position: tuple  # EVASION position weights (x, y, z) [1/m^2]
     critical_gain_factor: float  # proximity gain multiplier when the plan enters the volume
     escape_directions: int  # horizontal directions of the escape seeds (0: no seeding)
+    # m/s, vertical velocity sigma of a new track (None: the horizontal one's)
+    track_vertical_velocity_std: float | None = None
 
 
 PROFILES: dict[str, Profile] = {
@@ -93,12 +106,13 @@ PROFILES: dict[str, Profile] = {
         volume_shaped=True, volume_margin=0.35, volume_power=2.0, inflation=1.0,
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
-        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=0),
+        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=0,
+        track_vertical_velocity_std=5.0),
 }
 PROFILES["daa-escape"] = Profile(**{
     **PROFILES["daa"].__dict__, "name": "daa-escape", "escape_directions": 8,
-    "description": "daa with the MPC's escape seeds (experimental: the seeds' vertical "
-                   "sense can pre-empt the co-altitude tie rule before the track settles)"})
+    "description": "daa with the MPC's escape seeds (experimental: full-authority "
+                   "escapes compared with the warm start while the plan enters the volume)"})
 """The profiles by name (module doc)."""
 
 DEFAULT_PROFILE = "daa"
@@ -125,6 +139,8 @@ def resolve(scenario) -> dict:
                         ("volume_power", planner.volume_power),
                         ("inflation", planner.inflation),
                         ("escape_directions", planner.escape_directions),
+                        ("track_vertical_velocity_std",
+                         scenario.sensor.track_vertical_velocity_std),
                         ("alert_time_s", supervisor.alert_time_s),
                         ("vertical_tie", supervisor.vertical_tie),
                         ("settle_detections", supervisor.settle_detections),

@@ -42,7 +42,7 @@ import numpy as np
 
 from ._jit import inline_kernel, kernel
 from .cost import CostWeights
-from .vehicles.base import model_add_horizontal_accel, model_project
+from .vehicles.base import model_add_horizontal_accel, model_project, model_step
 
 MODE_NORMAL = 0
 MODE_EVASION = 1
@@ -353,6 +353,46 @@ def supervise_volume(params, state, separation, margin, entry_time, dt):
 
 
 @kernel
+def vertical_escape_sense(params, model, plan, U, climb, p2, intruder_z, step):
+    """The vertical sense of a co-altitude tie: +1 climb or -1 descend, whichever leaves
+    more vertical separation [m] at the predicted closest approach (``step``) when held
+    at the vehicle's climb or descent limit from its present state ``plan[0]`` (so the
+    vertical speed it already has, and its lag, count: a host already descending is
+    reversed only when the climb still clears more by the closest approach).
+    ``intruder_z`` (N+1,) [m] is the intruder's predicted height, and
+    ``U`` (N, m) the warm start whose other inputs are held. The climb wins an equal
+    result; the descent needs the room over ``altitude_floor`` of the volume height plus
+    the tie offset, and must stay above the floor to the closest approach."""
+    step = min(max(step, 1), U.shape[0])
+    x = np.empty(plan.shape[1])
+    x_next = np.empty(plan.shape[1])
+    u = np.empty(U.shape[1])
+    separation_up = 0.0
+    separation_down = -np.inf
+    for option in range(2):
+        sense = 1.0 if option == 0 else -1.0
+        for i in range(plan.shape[1]):
+            x[i] = plan[0, i]
+        lowest = x[p2]
+        for k in range(step):
+            for j in range(U.shape[1]):
+                u[j] = U[k, j]
+            u[climb] = sense * 1e9  # full authority: the projection clips to the limit
+            model_project(model, u)
+            model_step(model, x, u, x_next)
+            for i in range(plan.shape[1]):
+                x[i] = x_next[i]
+            lowest = min(lowest, x[p2])
+        separation = sense * (x[p2] - intruder_z[step])
+        if option == 0:
+            separation_up = separation
+        elif plan[0, p2] - params.altitude_floor > params.volume_height + \
+                params.tie_vertical_offset and lowest > params.altitude_floor:
+            separation_down = separation
+    return -1.0 if separation_down > separation_up else 1.0
+
+
+@kernel
 def break_tie_volume(params, model, plan, U, x_ref, position_index, velocity_index,
                      accel_inputs, obstacles, valid, settled, seed, latched, vertical, standoff):
     """The right-of-way rule of the daa profile: lateral and vertical, on settled tracks.
@@ -364,8 +404,10 @@ def break_tie_volume(params, model, plan, U, x_ref, position_index, velocity_ind
     that settles onto the other side); and when the predicted closest approach
     is also co-altitude (``|dz| <= vertical_tolerance``) and climbing is
     available, a vertical tie latches (``vertical`` (B,) float: +1 climb, -1
-    descend, 0 none): the host climbs when at or below the intruder's height,
-    and descends only when above it with room over the floor; the tied
+    descend, 0 none) in the sense of :func:`vertical_escape_sense` (the one that
+    leaves more vertical separation at the closest approach at the vehicle's climb
+    or descent limit, from its present vertical speed; descent only with room over
+    the floor); the tied
     prediction is displaced by ``tie_vertical_offset`` the other way and, on
     entering EVASION, the warm start seeded with a climb (or descent) of
     ``tie_climb``. Returns True when the rule acted.
@@ -420,9 +462,8 @@ def break_tie_volume(params, model, plan, U, x_ref, position_index, velocity_ind
             latched[bogey] = True
             dz = plan[step, p2] - obstacles[bogey, step, 2]  # host above the intruder: > 0
             if can_climb and abs(dz) <= params.vertical_tolerance:
-                room = plan[0, p2] - params.altitude_floor
-                descend = dz > 0.0 and room > params.volume_height + params.tie_vertical_offset
-                vertical[bogey] = -1.0 if descend else 1.0
+                vertical[bogey] = vertical_escape_sense(params, model, plan, U, climb, p2,
+                                                        obstacles[bogey, :, 2], step)
             if seed:
                 for k in range(min(max(step, 1), U.shape[0])):
                     model_add_horizontal_accel(model, plan[k], params.tie_accel * right_x,

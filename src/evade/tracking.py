@@ -21,9 +21,10 @@ Track life-cycle (:func:`update_tracks`, once per control step):
 
 1. every active track is predicted by ``dt``;
 2. a detected bogey without an active track starts one at the measurement,
-   with zero velocity and standard deviations ``r`` (position) and
-   ``initial_velocity_std`` (velocity); a detected bogey with an active track
-   gets a Kalman update;
+   with zero velocity and standard deviations ``r`` (position),
+   ``initial_velocity_std`` (horizontal velocity) and
+   ``initial_vertical_velocity_std`` (vertical velocity); a detected bogey with
+   an active track gets a Kalman update;
 3. a track not detected for more than ``drop_after`` seconds is dropped
    (``active = False``; its arrays keep their last values).
 
@@ -80,12 +81,18 @@ class TrackerParams(NamedTuple):
         Velocity standard deviation of a new track [m/s].
     drop_after : float
         A track is dropped after this long without a detection [s].
+    initial_vertical_velocity_std : float
+        Vertical velocity standard deviation of a new track [m/s]; NaN (the
+        default): ``initial_velocity_std``. Aircraft climb and descend far slower
+        than they fly, so a smaller vertical prior keeps a young track's vertical
+        velocity from following the first two noisy fixes.
     """
 
     accel_noise: float
     measurement_std: float
     initial_velocity_std: float
     drop_after: float
+    initial_vertical_velocity_std: float = math.nan
 
 
 def default_tracker_params() -> TrackerParams:
@@ -120,6 +127,9 @@ def validate_tracker_params(params: TrackerParams) -> TrackerParams:
     values = {}
     for name in TrackerParams._fields:
         value = real_number(name, getattr(params, name))
+        if name == "initial_vertical_velocity_std" and math.isnan(value):
+            values[name] = value  # NaN: initial_velocity_std
+            continue
         if math.isnan(value) or value < 0.0:
             raise ConfigError(name, f"must be >= 0, got {value}")
         if math.isinf(value) and name != "drop_after":
@@ -317,6 +327,9 @@ def update_tracks(params, table, t, dt, detected, measurements):
     r = max(params.measurement_std, MIN_MEASUREMENT_STD)
     r2 = r * r
     v2 = params.initial_velocity_std * params.initial_velocity_std
+    vz2 = v2
+    if not np.isnan(params.initial_vertical_velocity_std):
+        vz2 = params.initial_vertical_velocity_std * params.initial_vertical_velocity_std
     gain = np.empty((6, 3))
     work = np.empty((6, 6))
     for l in range(table.active.shape[0]):
@@ -343,7 +356,7 @@ def update_tracks(params, table, t, dt, detected, measurements):
                     table.state[l, j] = measurements[l, j]
                     table.state[l, j + 3] = 0.0
                     cov[j, j] = r2
-                    cov[j + 3, j + 3] = v2
+                    cov[j + 3, j + 3] = v2 if j < 2 else vz2
                     table.previous_measurement[l, j] = np.nan
                 table.previous_time[l] = np.nan
                 table.n_detections[l] = 1

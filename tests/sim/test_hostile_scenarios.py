@@ -208,7 +208,7 @@ scenarios = st.fixed_dictionaries({}, optional={
     "sensor": st.fixed_dictionaries({}, optional={
         "profile": st.sampled_from(["laser", "vision"]), "max_range": reals(1, 500),
         "noise_std": reals(0, 2), "detection_probability": reals(0, 1),
-        "track_drop_after_s": reals(0.05, 5)}),
+        "track_drop_after_s": reals(0.05, 5), "track_vertical_velocity_std": reals(0.01, 50)}),
     "planner": st.fixed_dictionaries({}, optional={
         "horizon": st.integers(2, 150), "dt": st.sampled_from([0.04, 0.04, 0.02, 0.1]),
         "prediction": st.sampled_from(["kalman", "eq9"]),

@@ -52,3 +52,17 @@ def test_the_python_records_hold_the_flown_run():
     assert np.all(np.isfinite(result.host_position))
     travelled = np.linalg.norm(result.host_position[-1] - result.host_position[0])
     assert 4.0 < travelled < 8.0  # 3 m/s for 2 s: the kernels filled the Python arrays
+
+
+def test_the_profile_decides_a_new_tracks_vertical_velocity_prior():
+    """``daa`` and ``daa-escape`` start a track's vertical velocity at 5 m/s sigma,
+    ``paper`` at the horizontal 20 m/s (NaN in the record);
+    ``sensor.track_vertical_velocity_std`` overrides either."""
+    base = builtin_scenario("head-on").with_changes(duration_s=1.0)
+    for profile, expected in (("paper", np.nan), ("daa", 5.0), ("daa-escape", 5.0)):
+        loop = build_loop(base.with_changes(profile=profile))
+        np.testing.assert_equal(loop.tracker.initial_vertical_velocity_std, expected)
+        assert loop.tracker.initial_velocity_std == 20.0
+    loop = build_loop(base.with_changes(**{"profile": "paper",
+                                           "sensor.track_vertical_velocity_std": 3.0}))
+    assert loop.tracker.initial_vertical_velocity_std == 3.0

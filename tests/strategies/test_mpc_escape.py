@@ -144,8 +144,7 @@ def test_escape_seeds_are_the_daa_escape_profile_and_off_elsewhere():
 @pytest.mark.parametrize("altitude, dz", [(10.0, 0.0), (30.0, -0.5)])
 def test_the_daa_escape_head_on_leaves_the_volume(altitude, dz):
     # the co-altitude head-ons of tests/test_supervisor_volume.py with the seeds on: the
-    # vertical sense is the cheapest escape's (at 30 m, 0.5 m above, it climbs where the
-    # daa rule descends), and the volume is still left
+    # vertical sense is the cheapest escape's, and the volume is left
     scenario = builtin_scenario("head-on").with_changes(**{
         "profile": "daa-escape", "host.altitude": altitude, "planner.time_budget_ms": 0.0,
         "bogeys": [{"speed": 10.0, "vertical_offset_m": dz, "start_range_m": 90.0}]})

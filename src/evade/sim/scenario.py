@@ -297,6 +297,8 @@ class SensorSpec(_Strict):
     noise_std: NonNegativeLength = 0.0  # m
     detection_probability: Fraction = 1.0
     track_drop_after_s: Positive = 1.0  # s without a detection before a track is dropped
+    # m/s, vertical velocity sigma of a new track (None: the profile's)
+    track_vertical_velocity_std: Positive | None = None
 
 
 class CoordinationSpec(_Strict):

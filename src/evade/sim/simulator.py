@@ -438,6 +438,9 @@ def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
     check_memory(scenario, host_vehicles[0][1], host_vehicles[0][2], n_steps, record_plans)
     behaviour = resolve_profile(scenario)
     sensor, tracker = _sensing(scenario)
+    if behaviour["track_vertical_velocity_std"] is not None:
+        tracker = tracker._replace(
+            initial_vertical_velocity_std=float(behaviour["track_vertical_velocity_std"]))
     starts, velocities = bogey_initial_states(scenario, routes[0][0], headings[0])
     truth = bogey_truth(scenario, starts, velocities, n_steps)
     check_bogeys(scenario, routes, truth)
