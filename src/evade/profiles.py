@@ -1,6 +1,6 @@
 """Behaviour profiles: the paper's planner, and the one built for the field's thresholds.
 
-A scenario names its profile (``profile = "paper" | "daa"``); every setting the
+A scenario names its profile (``profile = "paper" | "daa" | "daa-local"``); every setting the
 profile decides and the scenario leaves unset takes the profile's value.
 
 ``paper``
@@ -40,19 +40,21 @@ profile decides and the scenario leaves unset takes the profile's value.
       planner's vertical sense flips with the noise in the little warning a 50 m
       sensor gives;
     * EVASION weighs vertical and horizontal route deviation alike, so the
-      planner climbs or descends wherever that buys separation.
+      planner climbs or descends wherever that buys separation;
+    * the escape seeds of :mod:`evade.strategies.mpc` (``escape_directions = 8``):
+      while the plan enters the volume, the solver starts from the cheapest of the
+      shifted plan and full-authority escapes (8 horizontal directions or none,
+      each with full climb, level or full descent), since eq. (4) is not convex and
+      a local solver keeps the side and sense its previous plan leaned into.
+
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
     flight test's safety measure).
 
-``daa-escape`` (experimental)
-    ``daa`` with the escape seeds of :mod:`evade.strategies.mpc` on
-    (``escape_directions = 8``): while the plan enters the volume, the solver starts
-    from the cheapest of the shifted plan and full-authority escapes (8 horizontal
-    directions or none, each with full climb, level or full descent), since eq. (4)
-    is not convex. Before a track settles the seeds choose the vertical sense their
-    cost prefers, which the co-altitude tie rule, once latched, then keeps. Not yet
-    the default: it costs 15-20 % of the campaign throughput (the README's campaign
-    section gives both on the same encounters).
+``daa-local``
+    ``daa`` without the escape seeds (``escape_directions = 0``): the local solver
+    from the shifted plan only, as ``daa`` was before 2026-12-22 (the seeds were
+    the experimental ``daa-escape`` profile from 2026-12-21). About 1.2-1.4 times
+    the campaign throughput, with more sNMACs (README, campaign section).
 
 Why ``daa`` is the default: with the paper's settings the planner aims at
 sigma_a = 10 m, inside the sNMAC's 15.24 m radius, and escapes almost only
@@ -102,17 +104,17 @@ PROFILES: dict[str, Profile] = {
     "daa": Profile(
         name="daa", description="built for the sNMAC cylinder: volume-shaped penalty, "
                                 "uncertainty inflation, time-based alerting, vertical "
-                                "tie-break on settled tracks",
+                                "tie-break on settled tracks, escape seeds",
         volume_shaped=True, volume_margin=0.35, volume_power=2.0, inflation=1.0,
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
-        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=0,
+        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=8,
         track_vertical_velocity_std=5.0),
 }
-PROFILES["daa-escape"] = Profile(**{
-    **PROFILES["daa"].__dict__, "name": "daa-escape", "escape_directions": 8,
-    "description": "daa with the MPC's escape seeds (experimental: full-authority "
-                   "escapes compared with the warm start while the plan enters the volume)"})
+PROFILES["daa-local"] = Profile(**{
+    **PROFILES["daa"].__dict__, "name": "daa-local", "escape_directions": 0,
+    "description": "daa without the MPC's escape seeds (the local solver from the shifted "
+                   "plan only)"})
 """The profiles by name (module doc)."""
 
 DEFAULT_PROFILE = "daa"

@@ -132,21 +132,21 @@ def test_the_warm_start_is_kept_when_no_escape_is_cheaper():
     np.testing.assert_array_equal(U, warm)
 
 
-def test_escape_seeds_are_the_daa_escape_profile_and_off_elsewhere():
+def test_escape_seeds_are_on_in_daa_and_off_in_daa_local_and_paper():
     assert PROFILES["paper"].escape_directions == 0
-    assert PROFILES["daa"].escape_directions == 0
-    assert PROFILES["daa-escape"].escape_directions == 8
-    daa, escape = PROFILES["daa"].__dict__, PROFILES["daa-escape"].__dict__
-    assert {k for k in daa if daa[k] != escape[k]} == {"name", "description",
-                                                       "escape_directions"}
+    assert PROFILES["daa"].escape_directions == 8
+    assert PROFILES["daa-local"].escape_directions == 0
+    daa, local = PROFILES["daa"].__dict__, PROFILES["daa-local"].__dict__
+    assert {k for k in daa if daa[k] != local[k]} == {"name", "description",
+                                                      "escape_directions"}
 
 
 @pytest.mark.parametrize("altitude, dz", [(10.0, 0.0), (30.0, -0.5)])
-def test_the_daa_escape_head_on_leaves_the_volume(altitude, dz):
+def test_the_daa_head_on_with_seeds_leaves_the_volume(altitude, dz):
     # the co-altitude head-ons of tests/test_supervisor_volume.py with the seeds on: the
     # vertical sense is the cheapest escape's, and the volume is left
     scenario = builtin_scenario("head-on").with_changes(**{
-        "profile": "daa-escape", "host.altitude": altitude, "planner.time_budget_ms": 0.0,
+        "profile": "daa", "host.altitude": altitude, "planner.time_budget_ms": 0.0,
         "bogeys": [{"speed": 10.0, "vertical_offset_m": dz, "start_range_m": 90.0}]})
     result = simulate(scenario)
     m = result.metrics

@@ -147,7 +147,7 @@ def campaign(
                         "(docs/encounter_models.md; not with --distribution).",
         show_default=False)] = None,
     profile: Annotated[str, typer.Option(
-        "--profile", help="Behaviour profile of the equipped flight: daa, daa-escape or paper.")
+        "--profile", help="Behaviour profile of the equipped flight: daa, daa-local or paper.")
     ] = "daa",
     strategy: Annotated[str, typer.Option(
         "--strategy", help="Avoidance strategy of the equipped flight (evade compare flies "
@@ -299,7 +299,7 @@ def sweep(
     well_clear: Annotated[str, typer.Option(
         "--well-clear", help="f3442, do365 or H,V.")] = "f3442",
     profile: Annotated[str | None, typer.Option(
-        "--profile", help="Behaviour profile of every run: daa, daa-escape or paper (default: the "
+        "--profile", help="Behaviour profile of every run: daa, daa-local or paper (default: the "
                           "scenario's; --set profile=paper,daa sweeps both).",
         show_default=False)] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,

@@ -66,7 +66,7 @@ def compare(
     ] = "snmac",
     profile: Annotated[str, typer.Option(
         "--profile", help="Behaviour profile of the MPC (and the other strategies' shared "
-                          "settings): daa, daa-escape or paper.")] = "daa",
+                          "settings): daa, daa-local or paper.")] = "daa",
     distribution_name: Annotated[str, typer.Option(
         "--distribution", help="Encounter distribution: default or harsh.")] = "default",
     model: Annotated[str | None, typer.Option(

@@ -69,7 +69,7 @@ def replay(
         "--sensor-range", help="Sensor range [m]; default: the sensor profile's.",
         show_default=False)] = None,
     profile: Annotated[str | None, typer.Option(
-        "--profile", help="Behaviour profile: daa (default) or paper.",
+        "--profile", help="Behaviour profile: daa (default), daa-local or paper.",
         show_default=False)] = None,
     strategy: Annotated[str, typer.Option(
         "--strategy", help="Avoidance strategy of the equipped flight.")] = "mpc",

@@ -40,7 +40,7 @@ def run(
     no_figure: Annotated[bool, typer.Option(
         "--no-figure", help="Skip encounter.png (no matplotlib import).")] = False,
     profile: Annotated[str | None, typer.Option(
-        "--profile", help="Behaviour profile: daa (default of scenario files) or paper.",
+        "--profile", help="Behaviour profile: daa (default of scenario files), daa-local or paper.",
         show_default=False)] = None,
     seed: Annotated[int | None, typer.Option(
         "--seed", help="Override the scenario's random seed (sensor noise, detection).",

@@ -403,7 +403,7 @@ class Scenario(_Strict):
     seed: Integer(0, 2**63 - 1) = 0
     avoidance: Flag = True  # False: fly the course without evading (strategy "none")
     strategy: Text(100) = "mpc"  # the avoidance strategy (evade.strategies), when avoidance
-    profile: Literal["paper", "daa", "daa-escape"] = "daa"  # the behaviour profile (evade.profiles)
+    profile: Literal["paper", "daa", "daa-local"] = "daa"  # the behaviour profile (evade.profiles)
     volume: Text(100) | tuple[Length, Length] = "snmac"  # the protected volume (evade.volumes)
     stop_at_collision: Flag = True  # False: fly on through a collision (campaign statistics)
     host: HostSpec = HostSpec()

@@ -6,7 +6,7 @@ gain multiplied while the predicted separation is below sigma_a (the critical
 flag of the supervisor); the head-on tie-break of :mod:`evade.supervisor`
 acts in EVASION. The solver warm-starts from the previous plan shifted one step.
 
-Escape seeds (the daa-escape profile, ``planner.escape_directions > 0``): eq. (4) is not
+Escape seeds (the daa profile, ``planner.escape_directions > 0``): eq. (4) is not
 convex, and a local solver started from the shifted plan stays on that plan's side of
 the intruder and in its vertical sense. In every period in which the plan enters the
 protected volume (the critical flag; a young track's prediction changes from one
