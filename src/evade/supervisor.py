@@ -46,6 +46,7 @@ from .vehicles.base import model_add_horizontal_accel, model_project, model_step
 
 MODE_NORMAL = 0
 MODE_EVASION = 1
+FULL_AUTHORITY = 1.0e3  # m/s^2 and m/s: an input demand the projection of eq. (6) saturates
 MODE_NAMES = {MODE_NORMAL: "NORMAL", MODE_EVASION: "EVASION"}
 
 
@@ -364,12 +365,13 @@ def vertical_escape_sense(params, model, plan, U, climb, p2, intruder_z, step):
     result; the descent needs the room over ``altitude_floor`` of the volume height plus
     the tie offset, and must stay above the floor to the closest approach."""
     step = min(max(step, 1), U.shape[0])
+    room = plan[0, p2] - params.altitude_floor > params.volume_height + params.tie_vertical_offset
     x = np.empty(plan.shape[1])
     x_next = np.empty(plan.shape[1])
     u = np.empty(U.shape[1])
     separation_up = 0.0
     separation_down = -np.inf
-    for option in range(2):
+    for option in range(2 if room else 1):
         sense = 1.0 if option == 0 else -1.0
         for i in range(plan.shape[1]):
             x[i] = plan[0, i]
@@ -377,7 +379,7 @@ def vertical_escape_sense(params, model, plan, U, climb, p2, intruder_z, step):
         for k in range(step):
             for j in range(U.shape[1]):
                 u[j] = U[k, j]
-            u[climb] = sense * 1e9  # full authority: the projection clips to the limit
+            u[climb] = sense * FULL_AUTHORITY
             model_project(model, u)
             model_step(model, x, u, x_next)
             for i in range(plan.shape[1]):
@@ -386,8 +388,7 @@ def vertical_escape_sense(params, model, plan, U, climb, p2, intruder_z, step):
         separation = sense * (x[p2] - intruder_z[step])
         if option == 0:
             separation_up = separation
-        elif plan[0, p2] - params.altitude_floor > params.volume_height + \
-                params.tie_vertical_offset and lowest > params.altitude_floor:
+        elif lowest > params.altitude_floor:
             separation_down = separation
     return -1.0 if separation_down > separation_up else 1.0
 

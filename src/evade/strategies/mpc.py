@@ -37,7 +37,13 @@ from ..optim.kernels import (
     solve_projected_gradient,
 )
 from ..optim.solver import input_scale
-from ..supervisor import MODE_EVASION, break_head_on_tie, break_tie_volume, course_direction
+from ..supervisor import (
+    FULL_AUTHORITY,
+    MODE_EVASION,
+    break_head_on_tie,
+    break_tie_volume,
+    course_direction,
+)
 from ..vehicles.base import model_add_horizontal_accel, model_project
 from .base import (
     ALERT_NONE,
@@ -74,9 +80,6 @@ class MpcMemory(NamedTuple):
     vertical: np.ndarray  # (I,) float, a vertical tie per intruder (+1 climb, -1 descend)
     standoff: np.ndarray  # (1,) bool, a stand-off declared
     ddp: object  # DDPWorkspace (horizon N with the ddp solver, 1 otherwise)
-
-
-_FULL_AUTHORITY = 1.0e3  # m/s^2 and m/s: a demand the projection of eq. (6) saturates
 
 
 @kernel
@@ -149,14 +152,14 @@ def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, posi
             ay = 0.0
             if d < directions:
                 # angle measured from the course towards the right
-                ax = _FULL_AUTHORITY * (np.cos(angle) * ahead_x + np.sin(angle) * ahead_y)
-                ay = _FULL_AUTHORITY * (np.cos(angle) * ahead_y - np.sin(angle) * ahead_x)
+                ax = FULL_AUTHORITY * (np.cos(angle) * ahead_x + np.sin(angle) * ahead_y)
+                ay = FULL_AUTHORITY * (np.cos(angle) * ahead_y - np.sin(angle) * ahead_x)
             for k in range(hold):
                 if d < directions:
                     model_add_horizontal_accel(model, X_base[k], ax, ay, U_try[k],
                                                accel_inputs)
                 if vertical != 0.0:
-                    U_try[k, climb] = vertical * _FULL_AUTHORITY
+                    U_try[k, climb] = vertical * FULL_AUTHORITY
                 model_project(model, U_try[k])
             value = rollout_cost_within(model, cost, x0, U_try, x_ref, u_ref, obstacles,
                                         valid, X_try, best)
