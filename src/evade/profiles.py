@@ -45,7 +45,14 @@ profile decides and the scenario leaves unset takes the profile's value.
       while the plan enters the volume, the solver starts from the cheapest of the
       shifted plan and full-authority escapes (8 horizontal directions or none,
       each with full climb, level or full descent), since eq. (4) is not convex and
-      a local solver keeps the side and sense its previous plan leaned into.
+      a local solver keeps the side and sense its previous plan leaned into;
+    * the course reference starts where the plan starts (``reference_from = "plan"``):
+      each plan starts from the previous plan's prediction, and measuring it against a
+      reference re-anchored at the measured position moved the reference by the
+      tracking error every period, so that in a steady wind the solver re-solved a
+      plan that was already optimal (4 iterations per NORMAL period, down to about
+      0.5; the campaign's sNMACs did not change). ``paper`` keeps the measured
+      position.
 
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
     flight test's safety measure).
@@ -91,6 +98,8 @@ class Profile:
     escape_directions: int  # horizontal directions of the escape seeds (0: no seeding)
     # m/s, vertical velocity sigma of a new track (None: the horizontal one's)
     track_vertical_velocity_std: float | None = None
+    # where the course reference starts: "position" (the measured position) or "plan"
+    reference_from: str = "position"
 
 
 PROFILES: dict[str, Profile] = {
@@ -109,7 +118,7 @@ PROFILES: dict[str, Profile] = {
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
         evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=8,
-        track_vertical_velocity_std=5.0),
+        track_vertical_velocity_std=5.0, reference_from="plan"),
 }
 PROFILES["daa-local"] = Profile(**{
     **PROFILES["daa"].__dict__, "name": "daa-local", "escape_directions": 0,
@@ -141,6 +150,7 @@ def resolve(scenario) -> dict:
                         ("volume_power", planner.volume_power),
                         ("inflation", planner.inflation),
                         ("escape_directions", planner.escape_directions),
+                        ("reference_from", planner.reference_from),
                         ("track_vertical_velocity_std",
                          scenario.sensor.track_vertical_velocity_std),
                         ("alert_time_s", supervisor.alert_time_s),

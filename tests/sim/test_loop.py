@@ -66,3 +66,53 @@ def test_the_profile_decides_a_new_tracks_vertical_velocity_prior():
     loop = build_loop(base.with_changes(**{"profile": "paper",
                                            "sensor.track_vertical_velocity_std": 3.0}))
     assert loop.tracker.initial_vertical_velocity_std == 3.0
+
+
+def _course_flight(reference_from: str, wind=(2.0, -1.5, 0.0)):
+    """Straight flight along the course in a steady wind, no intruder in range."""
+    scenario = builtin_scenario("head-on").with_changes(**{
+        "duration_s": 4.0, "profile": "daa", "plant.wind": list(wind),
+        "planner.reference_from": reference_from, "bogeys": []})
+    loop = build_loop(scenario)
+    result = simulate(scenario)
+    return loop, result
+
+
+def test_the_profile_decides_where_the_course_reference_starts():
+    base = builtin_scenario("head-on").with_changes(duration_s=1.0)
+    for profile, expected in (("paper", False), ("daa", True), ("daa-local", True)):
+        loop = build_loop(base.with_changes(profile=profile))
+        assert loop.settings.reference_from_plan is expected
+    loop = build_loop(base.with_changes(**{"profile": "daa",
+                                           "planner.reference_from": "position"}))
+    assert loop.settings.reference_from_plan is False
+
+
+def test_a_reference_from_the_plan_start_keeps_a_steady_wind_from_forcing_re_solves():
+    """Anchored at the measured position, the reference moves by the tracking error
+    every period and the warm start is re-solved; anchored at the plan's start, the
+    shifted plan stays (nearly) optimal, and the vehicle still tracks its course."""
+    _, from_position = _course_flight("position")
+    _, from_plan = _course_flight("plan")
+    late = slice(25, None)  # after the first second
+    iterations_position = np.mean(from_position.iterations[late])
+    iterations_plan = np.mean(from_plan.iterations[late])
+    assert iterations_position >= 2.0
+    assert iterations_plan <= 0.5 * iterations_position
+    for result in (from_position, from_plan):
+        assert np.max(result.course_deviation) < 0.5  # m, the tracking law holds the route
+
+
+def test_the_reference_starts_at_the_route_projection_of_the_plan_start():
+    loop, _ = _course_flight("plan")
+    from evade.sim.loop import fly
+    fly(*loop.kernel_args())
+    host = loop.hosts[0]
+    # the route is straight along +x at the start altitude: the reference's first
+    # point is the plan start's along-track station, on the route
+    route = host.course.route
+    anchor = host.reference_anchor
+    np.testing.assert_allclose(anchor, host.x0[:3], atol=0.0)
+    direction = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
+    station = np.dot(anchor - route[0], direction)
+    np.testing.assert_allclose(host.x_ref[0, :3], route[0] + station * direction, atol=1e-9)

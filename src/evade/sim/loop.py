@@ -91,6 +91,7 @@ class LoopSettings(NamedTuple):
     prediction_mode: int  # PREDICT_EQ9 or PREDICT_KALMAN
     plan_from_plan: bool  # start each plan from the previous plan's prediction (see README)
     reset_distance: float  # m, re-plan from the measurement when it is this far from the plan
+    reference_from_plan: bool  # the course reference starts where the plan starts (x0)
     collision_radius: float  # m
     seed: int  # seed of the sensor noise, detection and link-loss draws
     stop_at_destination: bool
@@ -159,6 +160,7 @@ class HostState(NamedTuple):
     shifted: np.ndarray  # (N+1, n) the previous plan re-indexed to now
     x0: np.ndarray  # (n,) start of this period's plan
     position: np.ndarray  # (3,) m, the host's measured position
+    reference_anchor: np.ndarray  # (3,) m, where this period's course reference starts
     u_plan: np.ndarray  # (m,) u* tracked this period
     y_plan: np.ndarray  # (n,) y* tracked this period
     u_cmd: np.ndarray  # (m,) the command of eq. (7)
@@ -234,7 +236,8 @@ def make_host_state(*, plant_state, n_states, n_inputs, horizon, course, table, 
         settled=np.zeros(intruders, dtype=np.bool_), obstacles=np.zeros((intruders, N + 1, 5)),
         cooperative=np.ascontiguousarray(cooperative, dtype=np.bool_),
         x_ref=np.zeros((N + 1, n)), u_ref=np.zeros((N, m)), shifted=np.zeros((N + 1, n)),
-        x0=np.zeros(n), position=np.zeros(3), u_plan=np.zeros(m), y_plan=np.zeros(n),
+        x0=np.zeros(n), position=np.zeros(3), reference_anchor=np.zeros(3),
+        u_plan=np.zeros(m), y_plan=np.zeros(n),
         u_cmd=np.zeros(m), link_plan=np.zeros((slots, N + 1, n)),
         link_inputs=np.zeros((slots, N, m)), link_step=np.full(slots, -1, dtype=np.int64),
         held_plan=np.zeros((N + 1, n)), held_inputs=np.zeros((N, m)),
@@ -348,8 +351,6 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
     if k > 0:
         shift_inputs(host.U)  # warm start: the previous plan one step on
     copy_into(host.standby, host.U)
-    course_reference(host.course, host.position, dt, pi, vehicle.heading_index, host.x_ref,
-                     host.u_ref)
     # the host's own previous plan, re-indexed to now: start point and supervision
     _plan_from(host.last_plan, host.last_plan_step[0], k, host.shifted)
     host.x0[:] = host.y
@@ -359,6 +360,16 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
             gap = max(gap, abs(host.shifted[0, pi[a]] - host.y[pi[a]]))
         if gap < settings.reset_distance:
             host.x0[:] = host.shifted[0]
+    # The course reference starts at the projection onto the route of the measured
+    # position, or (reference_from_plan) of the plan's own start x0: then a plan that
+    # starts from the previous plan is measured against that plan's own reference, and
+    # the shifted plan stays optimal under a steady wind rather than being re-solved
+    # against a reference moved by the tracking error every period.
+    anchor = host.reference_anchor
+    for a in range(3):
+        anchor[a] = host.x0[pi[a]] if settings.reference_from_plan else host.position[a]
+    course_reference(host.course, anchor, dt, pi, vehicle.heading_index, host.x_ref,
+                     host.u_ref)
     separation, _, _ = predicted_separation(host.shifted, pi, host.predicted, host.valid)
     entered = False
     if settings.avoidance:

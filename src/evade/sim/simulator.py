@@ -453,6 +453,7 @@ def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
         dt=float(planner.dt), n_steps=n_steps,
         prediction_mode=PREDICT_KALMAN if planner.prediction == "kalman" else PREDICT_EQ9,
         plan_from_plan=planner.plan_from == "plan", reset_distance=2.0,
+        reference_from_plan=behaviour["reference_from"] == "plan",
         collision_radius=float(scenario.collision_radius), seed=int(scenario.seed),
         stop_at_destination=True, avoidance=bool(spec.uses_supervisor),
         stop_at_collision=bool(scenario.stop_at_collision),
