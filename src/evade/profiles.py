@@ -46,13 +46,16 @@ profile decides and the scenario leaves unset takes the profile's value.
       shifted plan and full-authority escapes (8 horizontal directions or none,
       each with full climb, level or full descent), since eq. (4) is not convex and
       a local solver keeps the side and sense its previous plan leaned into;
-    * the course reference starts where the plan starts (``reference_from = "plan"``):
-      each plan starts from the previous plan's prediction, and measuring it against a
-      reference re-anchored at the measured position moved the reference by the
-      tracking error every period, so that in a steady wind the solver re-solved a
-      plan that was already optimal (4 iterations per NORMAL period, down to about
-      0.5; the campaign's sNMACs did not change). ``paper`` keeps the measured
-      position.
+    * course following measures the plan against a reference that starts where the
+      plan starts (``reference_from = "plan"``, NORMAL mode only): each plan starts
+      from the previous plan's prediction, and a reference re-anchored at the
+      measured position moved by the tracking error every period. In a steady wind
+      the solver then re-solved a plan that was already optimal (4 iterations per
+      NORMAL period, now about 0.5), and the vehicle fell off its schedule along the
+      route, so a campaign's unequipped flights missed their sampled encounter
+      geometry (median error of the single-bogey miss distance 0.14 m, 90th
+      percentile 0.85 m; now 0.03 m and 0.15 m). An evasion keeps the measured
+      position. ``paper`` keeps it throughout.
 
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
     flight test's safety measure).

@@ -4,7 +4,7 @@ import numpy as np
 from numba import njit
 
 from evade.sim import builtin_scenario
-from evade.sim.loop import HostRef, host_ref
+from evade.sim.loop import HostRef, fly, host_ref
 from evade.sim.recording import RecorderRef, recorder_ref
 from evade.sim.simulator import build_loop, simulate
 
@@ -105,9 +105,9 @@ def test_a_reference_from_the_plan_start_keeps_a_steady_wind_from_forcing_re_sol
 
 def test_the_reference_starts_at_the_route_projection_of_the_plan_start():
     loop, _ = _course_flight("plan")
-    from evade.sim.loop import fly
     fly(*loop.kernel_args())
     host = loop.hosts[0]
+    assert host.mode_state[0] == 0  # NORMAL
     # the route is straight along +x at the start altitude: the reference's first
     # point is the plan start's along-track station, on the route
     route = host.course.route
@@ -116,3 +116,22 @@ def test_the_reference_starts_at_the_route_projection_of_the_plan_start():
     direction = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
     station = np.dot(anchor - route[0], direction)
     np.testing.assert_allclose(host.x_ref[0, :3], route[0] + station * direction, atol=1e-9)
+
+
+def test_an_evasion_keeps_the_reference_at_the_measured_position():
+    """With ``reference_from = "plan"``, only course following anchors the reference at
+    the plan's start: an EVASION period anchors it where the vehicle is."""
+    scenario = builtin_scenario("head-on").with_changes(**{
+        "profile": "daa", "plant.wind": [2.0, -1.5, 0.0]})
+    modes = simulate(scenario).mode
+    first = int(np.argmax(modes == 1))
+    assert modes[first] == 1
+    # end the run a few periods into the evasion
+    end = (first + 5) * scenario.planner.dt
+    loop = build_loop(scenario.with_changes(duration_s=end))
+    steps, _ = fly(*loop.kernel_args())
+    host = loop.hosts[0]
+    assert host.mode_state[0] == 1  # EVASION in the last period
+    measured = np.asarray(loop.rec.measured)[0, steps - 1, :3]  # the last period's y
+    np.testing.assert_array_equal(host.reference_anchor, measured)
+    assert np.max(np.abs(host.x0[:3] - measured)) > 0.0  # the plan start differs (wind)

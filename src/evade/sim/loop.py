@@ -54,6 +54,7 @@ from ..prediction import PREDICT_KALMAN, predict_bogeys, predict_spreads
 from ..sensing import detect_reports, extrapolate_reports, reset_truth_history, seed_kernel_rng
 from ..strategies.base import REPORT_ALERT, REPORT_FALLBACK, REPORT_SIZE, strategy_plan
 from ..supervisor import (
+    MODE_EVASION,
     predicted_separation,
     predicted_volume_entry,
     supervise,
@@ -91,7 +92,7 @@ class LoopSettings(NamedTuple):
     prediction_mode: int  # PREDICT_EQ9 or PREDICT_KALMAN
     plan_from_plan: bool  # start each plan from the previous plan's prediction (see README)
     reset_distance: float  # m, re-plan from the measurement when it is this far from the plan
-    reference_from_plan: bool  # the course reference starts where the plan starts (x0)
+    reference_from_plan: bool  # in NORMAL, the course reference starts where the plan starts
     collision_radius: float  # m
     seed: int  # seed of the sensor noise, detection and link-loss draws
     stop_at_destination: bool
@@ -360,16 +361,6 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
             gap = max(gap, abs(host.shifted[0, pi[a]] - host.y[pi[a]]))
         if gap < settings.reset_distance:
             host.x0[:] = host.shifted[0]
-    # The course reference starts at the projection onto the route of the measured
-    # position, or (reference_from_plan) of the plan's own start x0: then a plan that
-    # starts from the previous plan is measured against that plan's own reference, and
-    # the shifted plan stays optimal under a steady wind rather than being re-solved
-    # against a reference moved by the tracking error every period.
-    anchor = host.reference_anchor
-    for a in range(3):
-        anchor[a] = host.x0[pi[a]] if settings.reference_from_plan else host.position[a]
-    course_reference(host.course, anchor, dt, pi, vehicle.heading_index, host.x_ref,
-                     host.u_ref)
     separation, _, _ = predicted_separation(host.shifted, pi, host.predicted, host.valid)
     entered = False
     if settings.avoidance:
@@ -380,6 +371,20 @@ def decide(settings, supervisor, strategy, guidance, vehicle, host, k):
                                        entry, dt)
         else:
             entered = supervise(supervisor, host.mode_state, separation, dt)
+    # The course reference starts at the route projection of the measured position; in
+    # NORMAL with reference_from_plan, at that of the plan's own start x0. Course
+    # following then measures a plan that starts from the previous plan against that
+    # plan's own reference, and a steady wind, which the tracking law absorbs, no longer
+    # moves the reference by the tracking error and forces a re-solve of a plan that is
+    # already optimal. An evasion keeps the measured position: the plan is timed
+    # against where the vehicle is (anchored at the plan, harsh-campaign collisions
+    # rose from 31 to 38 over four seeds).
+    from_plan = settings.reference_from_plan and host.mode_state[0] != MODE_EVASION
+    anchor = host.reference_anchor
+    for a in range(3):
+        anchor[a] = host.x0[pi[a]] if from_plan else host.position[a]
+    course_reference(host.course, anchor, dt, pi, vehicle.heading_index, host.x_ref,
+                     host.u_ref)
     copy_into(host.obstacles, host.predicted)
     host.report[REPORT_FALLBACK] = 0.0
     started = monotonic_ns()

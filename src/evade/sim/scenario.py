@@ -330,7 +330,7 @@ class PlannerSpec(_Strict):
     inflation: Annotated[float, _Number, Field(ge=0, le=10, allow_inf_nan=False)] | None = \
         None  # sigmas of prediction uncertainty added
     escape_directions: Integer(0, 64) | None = None  # horizontal escape seeds (0: none)
-    # where the course reference starts: the plan's start x0, or the measured position
+    # where the NORMAL course reference starts: the plan's start x0, or the measured position
     reference_from: Literal["plan", "position"] | None = None
 
 
