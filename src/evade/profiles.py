@@ -54,8 +54,8 @@ profile decides and the scenario leaves unset takes the profile's value.
       NORMAL period, now about 0.5), and the vehicle fell off its schedule along the
       route, so a campaign's unequipped flights missed their sampled encounter
       geometry (median error of the single-bogey miss distance 0.14 m, 90th
-      percentile 0.85 m; now 0.03 m and 0.15 m). An evasion keeps the measured
-      position. ``paper`` keeps it throughout.
+      percentile 0.85 m, on the harsh distribution's seeds 1-4; now 0.03 m and
+      0.15 m). An evasion keeps the measured position. ``paper`` keeps it throughout.
 
     ``planner.horizontal_only`` still restricts it to the horizontal plane (the
     flight test's safety measure).
