@@ -214,6 +214,7 @@ scenarios = st.fixed_dictionaries({}, optional={
         "prediction": st.sampled_from(["kalman", "eq9"]),
         "proximity": st.sampled_from(["always", "within"]),
         "plan_from": st.sampled_from(["plan", "measured"]),
+        "reference_from": st.sampled_from(["plan", "position"]),
         "max_iterations": st.integers(0, 100), "time_budget_ms": reals(0, 20),
         "horizontal_only": st.booleans()}),
     "supervisor": st.fixed_dictionaries({}, optional={
