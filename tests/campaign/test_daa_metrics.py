@@ -157,3 +157,19 @@ def test_encounter_metrics_of_a_real_run_agree_with_run_metrics():
         if key in m and m[key] is not None:
             expected = {"float": (float, int), "int": int, "bool": bool, "str": str}[kind]
             assert isinstance(m[key], expected), key
+
+
+def test_an_encounter_with_three_bogeys_is_judged_by_the_sequential_oracle():
+    from evade.campaign.daa_metrics import oracle_verdict
+    from evade.sim import simulate
+    from evade.sim.library import builtin_scenario
+
+    scenario = builtin_scenario("three-bogeys")
+    equipped = simulate(scenario)
+    unequipped = simulate(scenario.with_changes(avoidance=False))
+    verdict = oracle_verdict(equipped, unequipped, "snmac")
+    assert verdict["verdict"] != "not judged"
+    assert verdict["oracle_min_separation_m"] is not None
+    # here the escape it finds against all three beats flying on
+    assert verdict["oracle_min_separation_m"] >= verdict["oracle_unmitigated_separation_m"]
+    assert verdict["oracle_detection_time_s"] >= 0.0

@@ -270,8 +270,8 @@ def motion_kinds(frame):
 def _oracle_classification(frame, on_: str, off_: str) -> dict:
     """Collisions and volume losses split by what the escape oracle says physics allowed.
 
-    Over the encounters the oracle could judge (single intruder, seen by the
-    sensor): a collision (or a loss of the protected volume, the ``nmac``
+    Over the encounters the oracle could judge (an intruder seen by the sensor,
+    one rotorcraft host): a collision (or a loss of the protected volume, the ``nmac``
     cylinder) is *avoidable* when the oracle escapes it and *unavoidable*
     otherwise; *induced* when the unequipped flight kept clear of it.
     ``efficiency`` per encounter = min(achieved, R) / min(oracle, R) with the

@@ -195,40 +195,48 @@ REACTION_DELAY_S = 0.3  # s, the oracle's reaction time after detection (issue's
 
 
 def oracle_metrics(unequipped, volume, *, reaction_delay_s: float = REACTION_DELAY_S) -> dict:
-    """The escape oracle of one single-intruder encounter (:mod:`evade.sim.oracle`).
+    """The escape oracle of one encounter (:mod:`evade.sim.oracle`).
 
     ``unequipped``: the encounter flown with strategy ``none``
     (:class:`~evade.sim.simulator.SimulationResult`): the host flies its course
     until the intruder first comes within the sensor's range, whose state then
     (planning coordinates) starts the oracle's escape, against the intruder's
     true trajectory from that moment. ``volume``: the protected cylinder. With
-    more than one intruder, or an intruder never in range, every value is None
-    (the oracle is defined for single-intruder encounters).
+    several intruders the host starts at the first detection of any of them and
+    learns of each one only once it comes within range of the host's own path
+    (:func:`~evade.sim.oracle.sequential_escape_oracle`). With no intruder ever in
+    range, another host, or a vehicle other than a rotorcraft, every value is None.
     """
-    from ..sim.oracle import escape_oracle
+    from ..sim.oracle import escape_oracle, sequential_escape_oracle
     from ..vehicles.presets import vehicle_profile
 
     out = dict.fromkeys(ORACLE_METRICS)
     scenario = unequipped.scenario
     intruders = unequipped.bogey_position
     vehicle = vehicle_profile(scenario.host.vehicle)
-    if intruders.shape[1] != 1 or scenario.hosts or vehicle.kind != "rotorcraft":
+    if intruders.shape[1] < 1 or scenario.hosts or vehicle.kind != "rotorcraft":
         return out  # the oracle's escape search is written for a single rotorcraft
     from ..sensing import sensor_profile
 
     sensor_range = (scenario.sensor.max_range if scenario.sensor.max_range is not None
                     else sensor_profile(scenario.sensor.profile).max_range)
-    distance = np.linalg.norm(intruders[:, 0] - unequipped.host_position, axis=1)
+    if not np.all(np.isfinite(intruders)):
+        return out
+    distance = np.linalg.norm(intruders - unequipped.host_position[:, None], axis=2).min(axis=1)
     inside = np.flatnonzero(distance <= sensor_range)
     if inside.size == 0 or inside[0] >= len(distance) - 2:
         return out
     k = int(inside[0])
     volume = protected_volume(volume)
     model = vehicle.planning_model(dt=scenario.planner.dt)
-    result = escape_oracle(
-        model, unequipped.measured[k], unequipped.time[k:], intruders[k:, 0],
-        volume=(volume.horizontal_m, volume.vertical_m),
-        collision_radius=scenario.collision_radius, reaction_delay_s=reaction_delay_s)
+    common = dict(volume=(volume.horizontal_m, volume.vertical_m),
+                  collision_radius=scenario.collision_radius, reaction_delay_s=reaction_delay_s)
+    if intruders.shape[1] == 1:
+        result = escape_oracle(model, unequipped.measured[k], unequipped.time[k:],
+                               intruders[k:, 0], **common)
+    else:
+        result = sequential_escape_oracle(model, unequipped.measured[k], unequipped.time[k:],
+                                          intruders[k:], sensor_range, **common)
     out.update({
         "oracle_detection_time_s": float(unequipped.time[k]),
         "oracle_min_separation_m": float(result.best_min_separation_m),
@@ -248,7 +256,8 @@ def oracle_verdict(equipped, unequipped, volume) -> dict:
     ``collision`` / ``volume_loss`` of the equipped flight, ``verdict`` (one of
     ``"clear"``, ``"avoidable volume loss"``, ``"unavoidable volume loss"``,
     ``"avoidable collision"``, ``"unavoidable collision"``, or ``"not judged"`` when the
-    oracle does not apply: several intruders or hosts, or none ever in range) and
+    oracle does not apply: several hosts, no intruder ever in range, or a host that is not
+    a rotorcraft) and
     ``efficiency`` = min(achieved, R) / min(oracle, R) with R the volume's radius.
     """
     volume = protected_volume(volume)

@@ -53,8 +53,9 @@ def run(
         "--encounter", help="With a campaign's .parquet results: re-fly the encounter with "
         "this seed.", show_default=False)] = None,
     oracle: Annotated[bool, typer.Option(
-        "--oracle/--no-oracle", help="With one bogey: also fly it unequipped and judge the "
-        "flight against the escape oracle (the best a perfectly informed escape achieves)."
+        "--oracle/--no-oracle", help="Also fly the encounter unequipped and judge the flight "
+        "against the escape oracle (the best a perfectly informed escape achieves; with "
+        "several bogeys, each known once in sensor range)."
     )] = True,
     avoidance: Annotated[bool, typer.Option(
         "--avoidance/--no-avoidance", help="With --encounter: the equipped run, or the "
@@ -105,7 +106,7 @@ def run(
         files["daa"] = str(export_daa(result, daa))
     report = {"scenario": spec.name, **result.metrics.to_dict(),
               "output_dir": str(folder), "files": files}
-    if oracle and spec.avoidance and len(spec.bogeys) == 1 and not spec.hosts:
+    if oracle and spec.avoidance and spec.bogeys and not spec.hosts:
         from ..campaign.daa_metrics import oracle_verdict
 
         unequipped = simulate(spec.with_changes(avoidance=False), record_plans=False)
@@ -135,7 +136,8 @@ def run(
 def oracle_line(verdict: dict, volume) -> str:
     """One line: the flight's verdict against the escape oracle (rich markup)."""
     if verdict["verdict"] == "not judged":
-        return "[dim]oracle: not judged (the intruder never came within sensor range)[/]"
+        return ("[dim]oracle: not judged (no intruder came within sensor range, or the host "
+                "is not a rotorcraft)[/]")
     colour = {"clear": "green"}.get(verdict["verdict"],
                                     "yellow" if "unavoidable" in verdict["verdict"] else "red")
     escapes = "escapes" if verdict["oracle_escapes_volume"] else "cannot escape"

@@ -289,6 +289,96 @@ def _evaluate_inputs_kernel(params, x_start, inputs, intruder, index, limits, ou
         x, x_next = x_next, x
 
 
+@inline_kernel
+def _accumulate_all(stats, step, x0, x1, intruders, known, index, radius, half_height):
+    """:func:`_accumulate` over every intruder ``l`` of ``intruders`` (L, K, 3) with
+    ``known[l]`` (the minima over them)."""
+    for l in range(intruders.shape[0]):
+        if known[l]:
+            _accumulate(stats, step, x0, x1, intruders[l], index, radius, half_height)
+
+
+@kernel
+def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, sensor_range,
+                       index, limits, objective, out, chosen, detected):
+    """Fly the sequential escape against several intruders (see :func:`sequential_escape_oracle`).
+
+    ``intruders`` (L, K, 3) [m]; ``objective`` 0 chooses each command by the 3-D
+    separation, 1 by the cylinder margin; ``out`` (9,) the statistics of the flown
+    sequence over every intruder; ``chosen`` (K - 1,) the command index flown each period
+    (-1: the trim input of a reaction delay); ``detected`` (L,) the step at which each
+    intruder came within ``sensor_range`` of the flown path (-1: never). Returns the
+    number of decisions taken.
+    """
+    n = x_start.shape[0]
+    m = u_trim.shape[0]
+    n_intruders = intruders.shape[0]
+    n_steps = intruders.shape[1] - 1
+    vz_state = index[3]
+    vz_input = index[4]
+    floor, dt, alpha, max_climb, radius, half_height = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
+    everyone = np.ones(n_intruders, dtype=np.bool_)
+    known = np.zeros(n_intruders, dtype=np.bool_)
+    range2 = sensor_range * sensor_range
+    for l in range(n_intruders):
+        detected[l] = -1
+        d2 = 0.0
+        for i in range(3):
+            d2 += (x_start[index[i]] - intruders[l, 0, i]) ** 2
+        if d2 <= range2:
+            detected[l] = 0
+    _init_stats(out, x_start[index[2]])
+    x = x_start.copy()
+    x_next = np.empty(n)
+    y = np.empty(n)
+    y_next = np.empty(n)
+    u = np.empty(m)
+    trial = np.empty(_N_STATISTICS)
+    current = -1
+    decisions = 0
+    for k in range(n_steps):
+        react = False
+        for l in range(n_intruders):
+            if detected[l] >= 0 and detected[l] + n_delay == k:
+                known[l] = True
+                react = True
+        if react:
+            decisions += 1
+            best = -np.inf
+            for c in range(commands.shape[0]):
+                _init_stats(trial, x[index[2]])
+                y[:] = x
+                for j in range(k, n_steps):
+                    u[:] = commands[c]
+                    u[vz_input] = _floor_limited(commands[c, vz_input], y[index[2]],
+                                                 y[vz_state], floor, dt, alpha, max_climb)
+                    model_step(params, y, u, y_next)
+                    _accumulate_all(trial, j, y, y_next, intruders, known, index, radius,
+                                    half_height)
+                    y, y_next = y_next, y
+                value = trial[_MIN_SEPARATION] if objective == 0 else trial[_MIN_MARGIN]
+                if value > best:
+                    best = value
+                    current = c
+        source = u_trim if current < 0 else commands[current]
+        u[:] = source
+        u[vz_input] = _floor_limited(source[vz_input], x[index[2]], x[vz_state], floor, dt,
+                                     alpha, max_climb)
+        model_step(params, x, u, x_next)
+        _accumulate_all(out, k, x, x_next, intruders, everyone, index, radius, half_height)
+        chosen[k] = current
+        for l in range(n_intruders):
+            if detected[l] < 0:
+                d2 = 0.0
+                for i in range(3):
+                    d2 += (x_next[index[i]] - intruders[l, k + 1, i]) ** 2
+                if d2 <= range2:
+                    detected[l] = k + 1
+        x, x_next = x_next, x
+    return decisions
+
+
 # --------------------------------------------------------------------------- result
 
 @dataclass(frozen=True)
@@ -608,6 +698,162 @@ def _vertical_lag(model, x_start, u_trim, dt, z_index, vz_index) -> float:
     return alpha
 
 
+# --------------------------------------------------------------------------- several intruders
+
+@dataclass(frozen=True)
+class SequentialOracleResult:
+    """What :func:`sequential_escape_oracle` returns.
+
+    Two flights are flown, one choosing every command by the 3-D separation (the
+    *separation* fields), one by the cylinder margin (the *volume* fields); each is
+    judged over every intruder, the ones it never detected included.
+
+    Attributes
+    ----------
+    best_min_separation_m : float [m], the separation flight's minimum 3-D separation
+    escapes_collision : bool, ``best_min_separation_m >= collision_radius_m``
+    best_volume_margin : float [1], the volume flight's ``min_t max(rho / R, |dz| / H)``
+    escapes_volume : bool, ``best_volume_margin >= 1``
+    unmitigated_min_separation_m, unmitigated_volume_margin : the trim input throughout
+    separation_decisions, volume_decisions : int, commands chosen (one per detection moment)
+    separation_choice, volume_choice : (K - 1,) int, the candidate flown each period (-1: trim)
+    separation_detection_step, volume_detection_step : (L,) int, the step at which each
+        intruder came within sensor range of that flight (-1: never)
+    candidate_commands : (C, m), the candidates (as :func:`escape_oracle`; row 0 is trim)
+    collision_radius_m, volume_radius_m, volume_half_height_m, sensor_range_m : float [m]
+    reaction_delay_s : float [s], whole control periods, at least the asked delay
+    floor_m : float [m], the altitude floor applied
+    search_time_s : float [s], wall clock of both compiled flights
+    """
+
+    best_min_separation_m: float
+    escapes_collision: bool
+    best_volume_margin: float
+    escapes_volume: bool
+    unmitigated_min_separation_m: float
+    unmitigated_volume_margin: float
+    separation_decisions: int
+    volume_decisions: int
+    separation_choice: np.ndarray
+    volume_choice: np.ndarray
+    separation_detection_step: np.ndarray
+    volume_detection_step: np.ndarray
+    candidate_commands: np.ndarray
+    collision_radius_m: float
+    volume_radius_m: float
+    volume_half_height_m: float
+    sensor_range_m: float
+    reaction_delay_s: float
+    floor_m: float
+    search_time_s: float
+
+    def to_dict(self) -> dict:
+        """The scalar fields as plain Python values (for JSON)."""
+        out = {}
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if isinstance(value, np.ndarray):
+                continue
+            if isinstance(value, (bool, np.bool_)):
+                value = bool(value)
+            elif isinstance(value, (int, np.integer)):
+                value = int(value)
+            else:
+                value = float(value)
+            out[name] = value
+        return out
+
+
+def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, sensor_range, *,
+                             volume=(15.24, 4.57), collision_radius=5.0, altitude_floor=3.0,
+                             ground=0.0, reaction_delay_s=0.3,
+                             directions=32) -> SequentialOracleResult:
+    """The escape oracle of an encounter with several intruders, each known only once seen.
+
+    A perfectly informed host of :func:`escape_oracle` knows an intruder's whole future
+    trajectory, but only from the moment that intruder comes within ``sensor_range`` of
+    the host's own (flown) path. It starts at ``x_start``, with at least one intruder
+    in range, holds its trim input for the reaction delay, and then flies the candidate
+    constant command (the same candidates as :func:`escape_oracle`, the floor rule
+    included) that is best against the intruders it knows, judged from that moment to
+    the end of the encounter. Each time a further intruder enters range, it chooses
+    again, one reaction delay later, knowing that one as well. The flight is causal (it
+    never uses an intruder it has not seen), so an escape it finds is one a real host
+    with perfect tracks could fly: a lower bound, like the single-intruder search, which
+    it equals with one intruder.
+
+    Parameters
+    ----------
+    model, x_start, intruder_time : as :func:`escape_oracle`
+    intruder_positions : (K, L, 3) [m] the intruders' true ENU positions at those times
+    sensor_range : float [m], 3-D distance at which an intruder becomes known
+    volume, collision_radius, altitude_floor, ground, reaction_delay_s, directions :
+        as :func:`escape_oracle`
+
+    Returns
+    -------
+    SequentialOracleResult
+
+    Raises
+    ------
+    ConfigError
+        Naming the argument: as :func:`escape_oracle`, a non-positive ``sensor_range``, or
+        no intruder within it at ``x_start``.
+    """
+    positions = _finite_array("intruder_positions", intruder_positions, None)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[1] < 1:
+        raise ConfigError("intruder_positions", f"must have shape (K, L, 3), got "
+                                                f"{positions.shape}")
+    sensor_range = real_number("sensor_range", sensor_range)
+    if not (np.isfinite(sensor_range) and sensor_range > 0):
+        raise ConfigError("sensor_range", f"must be a positive finite length, got {sensor_range}")
+    if positions.shape[0] != np.size(intruder_time):
+        raise ConfigError("intruder_positions", f"must have one row per sample of "
+                                                f"intruder_time ({np.size(intruder_time)}), "
+                                                f"got {positions.shape[0]}")
+    setup = _prepare(model, x_start, intruder_time, positions[:, 0], volume, collision_radius,
+                     altitude_floor, ground, reaction_delay_s, directions)
+    intruders = np.ascontiguousarray(positions.transpose(1, 0, 2))
+    start = setup["x_start"][setup["index"][:3]]
+    if np.min(np.linalg.norm(intruders[:, 0] - start, axis=1)) > sensor_range:
+        raise ConfigError("x_start", "no intruder is within sensor_range at the start (start "
+                                     "the oracle at the first detection)")
+    n_steps = intruders.shape[1] - 1
+    commands = setup["commands"]
+    flights = []
+    started = time.perf_counter()
+    for objective in (0, 1):
+        stats = np.empty(_N_STATISTICS)
+        chosen = np.empty(n_steps, dtype=np.int64)
+        detected = np.empty(intruders.shape[0], dtype=np.int64)
+        decisions = _sequential_kernel(model.params, setup["x_start"], setup["u_trim"],
+                                       setup["n_delay"], commands, intruders,
+                                       float(sensor_range), setup["index"], setup["limits"],
+                                       objective, stats, chosen, detected)
+        flights.append((stats, chosen, detected, int(decisions)))
+    search_time = time.perf_counter() - started
+    trim_inputs, _ = _roll_candidate(model, setup, commands[0])
+    unmitigated = np.array([_evaluate(model, setup, trim_inputs, positions[:, l])
+                            for l in range(intruders.shape[0])])
+    (sep_stats, sep_choice, sep_detected, sep_decisions), \
+        (vol_stats, vol_choice, vol_detected, vol_decisions) = flights
+    radius, half_height = setup["limits"][4], setup["limits"][5]
+    return SequentialOracleResult(
+        best_min_separation_m=float(sep_stats[_MIN_SEPARATION]),
+        escapes_collision=bool(sep_stats[_MIN_SEPARATION] >= setup["collision_radius"]),
+        best_volume_margin=float(vol_stats[_MIN_MARGIN]),
+        escapes_volume=bool(vol_stats[_MIN_MARGIN] >= 1.0),
+        unmitigated_min_separation_m=float(unmitigated[:, _MIN_SEPARATION].min()),
+        unmitigated_volume_margin=float(unmitigated[:, _MIN_MARGIN].min()),
+        separation_decisions=sep_decisions, volume_decisions=vol_decisions,
+        separation_choice=sep_choice, volume_choice=vol_choice,
+        separation_detection_step=sep_detected, volume_detection_step=vol_detected,
+        candidate_commands=commands, collision_radius_m=setup["collision_radius"],
+        volume_radius_m=float(radius), volume_half_height_m=float(half_height),
+        sensor_range_m=float(sensor_range), reaction_delay_s=float(setup["n_delay"] * setup["dt"]),
+        floor_m=float(setup["limits"][0]), search_time_s=float(search_time))
+
+
 # --------------------------------------------------------------------------- refinement
 
 def _roll_candidate(model, setup, command):
@@ -715,4 +961,4 @@ def _refine(model, setup, command, search_value) -> dict:
     return dict(kept, ipopt_min_separation_m=ipopt_value, refine_status=status)
 
 
-__all__ = ["OracleResult", "escape_oracle"]
+__all__ = ["OracleResult", "SequentialOracleResult", "escape_oracle", "sequential_escape_oracle"]
