@@ -173,3 +173,15 @@ def test_an_encounter_with_three_bogeys_is_judged_by_the_sequential_oracle():
     # here the escape it finds against all three beats flying on
     assert verdict["oracle_min_separation_m"] >= verdict["oracle_unmitigated_separation_m"]
     assert verdict["oracle_detection_time_s"] >= 0.0
+
+
+def test_the_oracle_reacts_with_the_loops_own_latency():
+    from evade.campaign.daa_metrics import oracle_metrics
+    from evade.sim import simulate
+    from evade.sim.library import builtin_scenario
+
+    unequipped = simulate(builtin_scenario("head-on").with_changes(avoidance=False))
+    own = oracle_metrics(unequipped, "snmac")
+    assert own == oracle_metrics(unequipped, "snmac", reaction_delay_s=0.0)  # laser: no latency
+    slower = oracle_metrics(unequipped, "snmac", reaction_delay_s=1.0)
+    assert slower["oracle_min_separation_m"] < own["oracle_min_separation_m"]

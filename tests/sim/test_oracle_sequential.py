@@ -122,14 +122,16 @@ def test_a_fast_intruder_seen_late_and_aimed_at_the_escape_is_unavoidable():
     samples = 300
     t = np.arange(samples) * DT
     easy = straight([48.0, 0.0, 100.0], [-10.0, 0.0, 0.0], samples)
-    alone = sequential_escape_oracle(MODEL, host(), t, easy[:, None], RANGE)
+    greedy = (np.inf,)  # one rule, so that both flights start alike
+    alone = sequential_escape_oracle(MODEL, host(), t, easy[:, None], RANGE, sufficiency=greedy)
     assert alone.escapes_collision
     # a second intruder at 60 m/s from the left, aimed at where that escape is at step 150:
     # seen 50 m (0.8 s) out, answered 0.32 s later, it leaves too little time to move 5 m
     setup = _prepare(MODEL, host(), t, easy, (15.24, 4.57), 5.0, 3.0, 0.0, 0.3, 32)
     target = flown_path(alone, setup, samples)[150]
     late = target + (150 - np.arange(samples))[:, None] * DT * np.array([0.0, 60.0, 0.0])
-    both = sequential_escape_oracle(MODEL, host(), t, np.stack([easy, late], axis=1), RANGE)
+    both = sequential_escape_oracle(MODEL, host(), t, np.stack([easy, late], axis=1), RANGE,
+                                    sufficiency=greedy)
     seen = int(both.separation_detection_step[1])
     assert 150 - 25 < seen < 150
     assert both.separation_decisions == 2
@@ -168,3 +170,39 @@ def test_result_serialises():
     assert isinstance(out["separation_decisions"], int)
     assert out["reaction_delay_s"] == pytest.approx(DELAY_STEPS * DT)
     assert "separation_choice" not in out
+
+
+def test_the_best_of_the_rules_is_never_below_the_greedy_rule():
+    samples = 400
+    t = np.arange(samples) * DT
+    intruders = np.stack([straight([45.0, 3.0, 101.0], [-12.0, 0.0, 0.0], samples),
+                          straight([20.0, -80.0, 100.0], [0.0, 8.0, 0.0], samples)], axis=1)
+    greedy = sequential_escape_oracle(MODEL, host(), t, intruders, RANGE,
+                                      sufficiency=(np.inf,))
+    rules = sequential_escape_oracle(MODEL, host(), t, intruders, RANGE)
+    assert rules.best_min_separation_m >= greedy.best_min_separation_m
+    assert rules.best_volume_margin >= greedy.best_volume_margin
+    assert greedy.volume_sufficiency == np.inf
+    # a sufficient rule takes the first candidate that clears: against a slow intruder
+    # 3 m abeam and 1 m above, trim and holding the course do not (rows 0 and 1), the
+    # climb on course does (row 2), while the greedy rule takes a more extreme escape
+    slow = straight([45.0, 3.0, 101.0], [-3.0, 0.0, 0.0], samples)[:, None]
+    capped = sequential_escape_oracle(MODEL, host(), t, slow, RANGE, sufficiency=(1.2,))
+    assert capped.volume_choice[DELAY_STEPS] == 2
+    assert capped.candidate_commands[2, 2] > 0.0
+    assert np.allclose(capped.candidate_commands[2, :2], capped.candidate_commands[0, :2])
+    assert capped.best_volume_margin >= 1.2
+    extreme = sequential_escape_oracle(MODEL, host(), t, slow, RANGE, sufficiency=(np.inf,))
+    assert extreme.volume_choice[DELAY_STEPS] != 2
+    assert extreme.best_volume_margin > capped.best_volume_margin
+
+
+@pytest.mark.parametrize("sufficiency", [(), (0.5,), ("a",)])
+def test_bad_sufficiency_is_named(sufficiency):
+    samples = 200
+    t = np.arange(samples) * DT
+    with pytest.raises(ConfigError) as error:
+        sequential_escape_oracle(
+            MODEL, host(), t, straight([45.0, 0.0, 100.0], [-12.0, 0.0, 0.0], samples)[:, None],
+            RANGE, sufficiency=sufficiency)
+    assert error.value.field == "sufficiency"

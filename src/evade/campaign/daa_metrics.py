@@ -191,10 +191,7 @@ ORACLE_METRICS = {
 }
 """Columns of :func:`oracle_metrics` (one set per encounter: the oracle needs no strategy)."""
 
-REACTION_DELAY_S = 0.3  # s, the oracle's reaction time after detection (issue's idealisation)
-
-
-def oracle_metrics(unequipped, volume, *, reaction_delay_s: float = REACTION_DELAY_S) -> dict:
+def oracle_metrics(unequipped, volume, *, reaction_delay_s: float | None = None) -> dict:
     """The escape oracle of one encounter (:mod:`evade.sim.oracle`).
 
     ``unequipped``: the encounter flown with strategy ``none``
@@ -206,6 +203,11 @@ def oracle_metrics(unequipped, volume, *, reaction_delay_s: float = REACTION_DEL
     learns of each one only once it comes within range of the host's own path
     (:func:`~evade.sim.oracle.sequential_escape_oracle`). With no intruder ever in
     range, another host, or a vehicle other than a rotorcraft, every value is None.
+
+    ``reaction_delay_s`` [s]: None is the closed loop's own: the sensor's report latency
+    (0 for the laser and vision profiles), since the planner acts in the period of the
+    detection and the planning model already holds the vehicle's response lags. A
+    longer delay would let the equipped flight beat its own yardstick.
     """
     from ..sim.oracle import escape_oracle, sequential_escape_oracle
     from ..vehicles.presets import vehicle_profile
@@ -229,6 +231,9 @@ def oracle_metrics(unequipped, volume, *, reaction_delay_s: float = REACTION_DEL
     k = int(inside[0])
     volume = protected_volume(volume)
     model = vehicle.planning_model(dt=scenario.planner.dt)
+    if reaction_delay_s is None:
+        reaction_delay_s = (scenario.sensor.latency_s if scenario.sensor.latency_s is not None
+                            else sensor_profile(scenario.sensor.profile).latency)
     common = dict(volume=(volume.horizontal_m, volume.vertical_m),
                   collision_radius=scenario.collision_radius, reaction_delay_s=reaction_delay_s)
     if intruders.shape[1] == 1:

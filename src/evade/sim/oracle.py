@@ -300,15 +300,16 @@ def _accumulate_all(stats, step, x0, x1, intruders, known, index, radius, half_h
 
 @kernel
 def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, sensor_range,
-                       index, limits, objective, out, chosen, detected):
+                       index, limits, objective, cap, out, chosen, detected):
     """Fly the sequential escape against several intruders (see :func:`sequential_escape_oracle`).
 
     ``intruders`` (L, K, 3) [m]; ``objective`` 0 chooses each command by the 3-D
-    separation, 1 by the cylinder margin; ``out`` (9,) the statistics of the flown
-    sequence over every intruder; ``chosen`` (K - 1,) the command index flown each period
-    (-1: the trim input of a reaction delay); ``detected`` (L,) the step at which each
-    intruder came within ``sensor_range`` of the flown path (-1: never). Returns the
-    number of decisions taken.
+    separation, 1 by the cylinder margin, each capped at ``cap`` (the first candidate
+    reaching it wins: a sufficient escape rather than the most extreme); ``out`` (9,)
+    the statistics of the flown sequence over every intruder; ``chosen`` (K - 1,) the
+    command index flown each period (-1: the trim input of a reaction delay);
+    ``detected`` (L,) the step at which each intruder came within ``sensor_range`` of
+    the flown path (-1: never). Returns the number of decisions taken.
     """
     n = x_start.shape[0]
     m = u_trim.shape[0]
@@ -358,6 +359,7 @@ def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, se
                                     half_height)
                     y, y_next = y_next, y
                 value = trial[_MIN_SEPARATION] if objective == 0 else trial[_MIN_MARGIN]
+                value = min(value, cap)
                 if value > best:
                     best = value
                     current = c
@@ -700,13 +702,17 @@ def _vertical_lag(model, x_start, u_trim, dt, z_index, vz_index) -> float:
 
 # --------------------------------------------------------------------------- several intruders
 
+SUFFICIENCY = (np.inf, 1.5, 1.2)
+"""Factors of the sequential oracle's rules (:func:`sequential_escape_oracle`)."""
+
 @dataclass(frozen=True)
 class SequentialOracleResult:
     """What :func:`sequential_escape_oracle` returns.
 
-    Two flights are flown, one choosing every command by the 3-D separation (the
-    *separation* fields), one by the cylinder margin (the *volume* fields); each is
-    judged over every intruder, the ones it never detected included.
+    Two flights are reported, the best rule choosing every command by the 3-D separation
+    (the *separation* fields) and the best rule choosing by the cylinder margin (the
+    *volume* fields); each is judged over every intruder, the ones it never detected
+    included.
 
     Attributes
     ----------
@@ -719,6 +725,7 @@ class SequentialOracleResult:
     separation_choice, volume_choice : (K - 1,) int, the candidate flown each period (-1: trim)
     separation_detection_step, volume_detection_step : (L,) int, the step at which each
         intruder came within sensor range of that flight (-1: never)
+    separation_sufficiency, volume_sufficiency : float, the factor of the rule reported
     candidate_commands : (C, m), the candidates (as :func:`escape_oracle`; row 0 is trim)
     collision_radius_m, volume_radius_m, volume_half_height_m, sensor_range_m : float [m]
     reaction_delay_s : float [s], whole control periods, at least the asked delay
@@ -738,6 +745,8 @@ class SequentialOracleResult:
     volume_choice: np.ndarray
     separation_detection_step: np.ndarray
     volume_detection_step: np.ndarray
+    separation_sufficiency: float
+    volume_sufficiency: float
     candidate_commands: np.ndarray
     collision_radius_m: float
     volume_radius_m: float
@@ -748,7 +757,7 @@ class SequentialOracleResult:
     search_time_s: float
 
     def to_dict(self) -> dict:
-        """The scalar fields as plain Python values (for JSON)."""
+        """The scalar fields as plain Python values (for JSON; an infinite factor is None)."""
         out = {}
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
@@ -759,15 +768,15 @@ class SequentialOracleResult:
             elif isinstance(value, (int, np.integer)):
                 value = int(value)
             else:
-                value = float(value)
+                value = float(value) if math.isfinite(value) else None
             out[name] = value
         return out
 
 
 def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, sensor_range, *,
                              volume=(15.24, 4.57), collision_radius=5.0, altitude_floor=3.0,
-                             ground=0.0, reaction_delay_s=0.3,
-                             directions=32) -> SequentialOracleResult:
+                             ground=0.0, reaction_delay_s=0.3, directions=32,
+                             sufficiency=SUFFICIENCY) -> SequentialOracleResult:
     """The escape oracle of an encounter with several intruders, each known only once seen.
 
     A perfectly informed host of :func:`escape_oracle` knows an intruder's whole future
@@ -782,6 +791,14 @@ def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, 
     with perfect tracks could fly: a lower bound, like the single-intruder search, which
     it equals with one intruder.
 
+    "Best" is a rule, and the most extreme escape from the first intruder can fly into
+    the path of the next. So several hosts are flown, one per factor ``f`` of
+    ``sufficiency``: each takes the first candidate (trim first, then the vertical
+    escapes holding the course, then the horizontal directions) whose separation reaches
+    ``f`` times the collision radius, or whose margin reaches ``f``, and the best one
+    otherwise (``f = inf``: always the best). The best of these few fixed rules is
+    reported; that choice among rules is the oracle's only use of hindsight.
+
     Parameters
     ----------
     model, x_start, intruder_time : as :func:`escape_oracle`
@@ -789,6 +806,7 @@ def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, 
     sensor_range : float [m], 3-D distance at which an intruder becomes known
     volume, collision_radius, altitude_floor, ground, reaction_delay_s, directions :
         as :func:`escape_oracle`
+    sufficiency : sequence of float >= 1 (inf allowed), the rules' factors
 
     Returns
     -------
@@ -797,8 +815,8 @@ def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, 
     Raises
     ------
     ConfigError
-        Naming the argument: as :func:`escape_oracle`, a non-positive ``sensor_range``, or
-        no intruder within it at ``x_start``.
+        Naming the argument: as :func:`escape_oracle`, a non-positive ``sensor_range``, no
+        intruder within it at ``x_start``, or a factor of ``sufficiency`` below 1.
     """
     positions = _finite_array("intruder_positions", intruder_positions, None)
     if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[1] < 1:
@@ -818,25 +836,38 @@ def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, 
     if np.min(np.linalg.norm(intruders[:, 0] - start, axis=1)) > sensor_range:
         raise ConfigError("x_start", "no intruder is within sensor_range at the start (start "
                                      "the oracle at the first detection)")
+    try:
+        factors = [float(f) for f in sufficiency]
+    except (TypeError, ValueError):
+        raise ConfigError("sufficiency", "must be a sequence of numbers >= 1") from None
+    if not factors or any(not (f >= 1.0) for f in factors):
+        raise ConfigError("sufficiency", f"must be a non-empty sequence of numbers >= 1, got "
+                                         f"{factors}")
     n_steps = intruders.shape[1] - 1
     commands = setup["commands"]
     flights = []
     started = time.perf_counter()
-    for objective in (0, 1):
-        stats = np.empty(_N_STATISTICS)
-        chosen = np.empty(n_steps, dtype=np.int64)
-        detected = np.empty(intruders.shape[0], dtype=np.int64)
-        decisions = _sequential_kernel(model.params, setup["x_start"], setup["u_trim"],
-                                       setup["n_delay"], commands, intruders,
-                                       float(sensor_range), setup["index"], setup["limits"],
-                                       objective, stats, chosen, detected)
-        flights.append((stats, chosen, detected, int(decisions)))
+    for objective, unit in ((0, setup["collision_radius"]), (1, 1.0)):
+        best = None
+        for factor in factors:
+            stats = np.empty(_N_STATISTICS)
+            chosen = np.empty(n_steps, dtype=np.int64)
+            detected = np.empty(intruders.shape[0], dtype=np.int64)
+            decisions = _sequential_kernel(model.params, setup["x_start"], setup["u_trim"],
+                                           setup["n_delay"], commands, intruders,
+                                           float(sensor_range), setup["index"],
+                                           setup["limits"], objective, factor * unit, stats,
+                                           chosen, detected)
+            column = _MIN_SEPARATION if objective == 0 else _MIN_MARGIN
+            if best is None or stats[column] > best[0][column]:
+                best = (stats, chosen, detected, int(decisions), factor)
+        flights.append(best)
     search_time = time.perf_counter() - started
     trim_inputs, _ = _roll_candidate(model, setup, commands[0])
     unmitigated = np.array([_evaluate(model, setup, trim_inputs, positions[:, l])
                             for l in range(intruders.shape[0])])
-    (sep_stats, sep_choice, sep_detected, sep_decisions), \
-        (vol_stats, vol_choice, vol_detected, vol_decisions) = flights
+    (sep_stats, sep_choice, sep_detected, sep_decisions, sep_factor), \
+        (vol_stats, vol_choice, vol_detected, vol_decisions, vol_factor) = flights
     radius, half_height = setup["limits"][4], setup["limits"][5]
     return SequentialOracleResult(
         best_min_separation_m=float(sep_stats[_MIN_SEPARATION]),
@@ -848,6 +879,7 @@ def sequential_escape_oracle(model, x_start, intruder_time, intruder_positions, 
         separation_decisions=sep_decisions, volume_decisions=vol_decisions,
         separation_choice=sep_choice, volume_choice=vol_choice,
         separation_detection_step=sep_detected, volume_detection_step=vol_detected,
+        separation_sufficiency=sep_factor, volume_sufficiency=vol_factor,
         candidate_commands=commands, collision_radius_m=setup["collision_radius"],
         volume_radius_m=float(radius), volume_half_height_m=float(half_height),
         sensor_range_m=float(sensor_range), reaction_delay_s=float(setup["n_delay"] * setup["dt"]),
