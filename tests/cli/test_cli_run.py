@@ -150,6 +150,24 @@ def test_user_toml_scenario_collision_is_a_result(tmp_path):
     assert json.loads((out / "metrics.json").read_text())["config"]["seed"] == 3
 
 
+def test_run_judges_two_bogeys_against_the_sequential_oracle(tmp_path):
+    """With two bogeys, ``evade run`` prints the oracle of :func:`sequential_escape_oracle`."""
+    path = tmp_path / "two.toml"
+    path.write_text(
+        'name = "two"\n'
+        "duration_s = 8.0\n"
+        "[[bogeys]]\nspeed = 8.0\nstart_range_m = 45.0\n"
+        "[[bogeys]]\nspeed = 6.0\nstart_range_m = 60.0\nincident_angle_deg = 90.0\n"
+    )
+    result = runner.invoke(app, ["run", str(path), "--json", "--out", str(tmp_path / "out"),
+                                 "--no-figure", "--no-plans"])
+    assert result.exit_code == 0, result.stderr
+    verdict = json.loads(result.stdout)["oracle"]
+    assert verdict["verdict"] != "not judged"
+    assert verdict["oracle_escapes_collision"] is True
+    assert "oracle:" in result.stderr
+
+
 # --- listing -------------------------------------------------------------------
 
 def test_scenarios_lists_headon():
