@@ -340,7 +340,9 @@ def test_traffic_files_are_read_only_when_regular_and_small(tmp_path):
 def test_the_packaged_example_is_the_documented_crossing():
     packaged = read_traffic_file(EXAMPLE_PATH, origin=EXAMPLE_ORIGIN)
     regenerated = parse_traffic_text(example_crossing_text(), origin=EXAMPLE_ORIGIN)
-    _same(packaged, regenerated, atol=1e-9)  # the file is what the generator writes
+    # the file is what the generator writes, to the last bits of the geodetic trigonometry:
+    # those differ between CPUs (numpy's SIMD sin/cos), 1 ulp of a longitude being 1.6e-9 m
+    _same(packaged, regenerated, atol=1e-7)
     for track, read in zip(crossing_tracks(), packaged.tracks, strict=True):
         np.testing.assert_allclose(read.position, track.position, rtol=0, atol=1e-6)
         np.testing.assert_allclose(read.velocity, track.velocity, rtol=0, atol=1e-9)
