@@ -196,6 +196,17 @@ def _floor_limited(command, z, vz, floor, dt, alpha, max_climb):
 
 
 @inline_kernel
+def _floor_step(params, x, command, u, x_next, index, limits):
+    """One planning step (eq. 1) from ``x`` under ``command`` (m,), its vertical speed raised
+    by the floor rule; writes the input flown to ``u`` and the next state to ``x_next``
+    (``index`` and ``limits`` as :func:`_search_kernel`)."""
+    u[:] = command
+    u[index[4]] = _floor_limited(command[index[4]], x[index[2]], x[index[3]], limits[0],
+                                 limits[1], limits[2], limits[3])
+    model_step(params, x, u, x_next)
+
+
+@inline_kernel
 def _init_stats(stats, z0):
     stats[0] = np.inf
     stats[1] = 0.0
@@ -228,10 +239,7 @@ def _search_kernel(params, x_start, u_trim, n_delay, commands, intruder, index, 
     n = x_start.shape[0]
     m = u_trim.shape[0]
     n_steps = intruder.shape[0] - 1
-    vz_state = index[3]
-    vz_input = index[4]
-    floor, dt, alpha, max_climb, radius, half_height = (
-        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
+    radius, half_height = limits[4], limits[5]
     delay_stats = np.empty(_N_STATISTICS)
     _init_stats(delay_stats, x_start[index[2]])
     x = x_start.copy()
@@ -239,10 +247,7 @@ def _search_kernel(params, x_start, u_trim, n_delay, commands, intruder, index, 
     u = np.empty(m)
     delay_steps = min(n_delay, n_steps)
     for k in range(delay_steps):
-        u[:] = u_trim
-        u[vz_input] = _floor_limited(u_trim[vz_input], x[index[2]], x[vz_state], floor, dt,
-                                     alpha, max_climb)
-        model_step(params, x, u, x_next)
+        _floor_step(params, x, u_trim, u, x_next, index, limits)
         _accumulate(delay_stats, k, x, x_next, intruder, index, radius, half_height)
         x, x_next = x_next, x
     x_delay = x.copy()
@@ -251,10 +256,7 @@ def _search_kernel(params, x_start, u_trim, n_delay, commands, intruder, index, 
         stats[:] = delay_stats
         x[:] = x_delay
         for k in range(delay_steps, n_steps):
-            u[:] = commands[c]
-            u[vz_input] = _floor_limited(commands[c, vz_input], x[index[2]], x[vz_state],
-                                         floor, dt, alpha, max_climb)
-            model_step(params, x, u, x_next)
+            _floor_step(params, x, commands[c], u, x_next, index, limits)
             _accumulate(stats, k, x, x_next, intruder, index, radius, half_height)
             x, x_next = x_next, x
         out[c, :] = stats
@@ -264,16 +266,10 @@ def _search_kernel(params, x_start, u_trim, n_delay, commands, intruder, index, 
 def _roll_candidate_kernel(params, x_start, u_trim, n_delay, command, n_steps, index, limits,
                            inputs, states):
     """The inputs (n_steps, m) and states (n_steps + 1, n) of one candidate (as the search)."""
-    vz_state = index[3]
-    vz_input = index[4]
-    floor, dt, alpha, max_climb = limits[0], limits[1], limits[2], limits[3]
     states[0, :] = x_start
     for k in range(n_steps):
-        source = u_trim if k < n_delay else command
-        inputs[k, :] = source
-        inputs[k, vz_input] = _floor_limited(source[vz_input], states[k, index[2]],
-                                             states[k, vz_state], floor, dt, alpha, max_climb)
-        model_step(params, states[k], inputs[k], states[k + 1])
+        _floor_step(params, states[k], u_trim if k < n_delay else command, inputs[k],
+                    states[k + 1], index, limits)
 
 
 @kernel
@@ -315,10 +311,7 @@ def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, se
     m = u_trim.shape[0]
     n_intruders = intruders.shape[0]
     n_steps = intruders.shape[1] - 1
-    vz_state = index[3]
-    vz_input = index[4]
-    floor, dt, alpha, max_climb, radius, half_height = (
-        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
+    radius, half_height = limits[4], limits[5]
     everyone = np.ones(n_intruders, dtype=np.bool_)
     known = np.zeros(n_intruders, dtype=np.bool_)
     range2 = sensor_range * sensor_range
@@ -351,10 +344,7 @@ def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, se
                 _init_stats(trial, x[index[2]])
                 y[:] = x
                 for j in range(k, n_steps):
-                    u[:] = commands[c]
-                    u[vz_input] = _floor_limited(commands[c, vz_input], y[index[2]],
-                                                 y[vz_state], floor, dt, alpha, max_climb)
-                    model_step(params, y, u, y_next)
+                    _floor_step(params, y, commands[c], u, y_next, index, limits)
                     _accumulate_all(trial, j, y, y_next, intruders, known, index, radius,
                                     half_height)
                     y, y_next = y_next, y
@@ -363,11 +353,8 @@ def _sequential_kernel(params, x_start, u_trim, n_delay, commands, intruders, se
                 if value > best:
                     best = value
                     current = c
-        source = u_trim if current < 0 else commands[current]
-        u[:] = source
-        u[vz_input] = _floor_limited(source[vz_input], x[index[2]], x[vz_state], floor, dt,
-                                     alpha, max_climb)
-        model_step(params, x, u, x_next)
+        _floor_step(params, x, u_trim if current < 0 else commands[current], u, x_next, index,
+                    limits)
         _accumulate_all(out, k, x, x_next, intruders, everyone, index, radius, half_height)
         chosen[k] = current
         for l in range(n_intruders):
