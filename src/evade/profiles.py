@@ -32,13 +32,17 @@ profile decides and the scenario leaves unset takes the profile's value.
       ``settle_velocity_std``) and lets go when the latched geometry no longer
       holds (the intruder's predicted pass clears the course line by more than
       ``tie_release_m``);
-    * a new track's vertical velocity starts at a 5 m/s sigma, not the
+    * a new track's vertical velocity starts at a 1 m/s sigma, not the
       horizontal 20 m/s (``track_vertical_velocity_std``): aircraft climb and
-      descend far slower than they fly, and with the horizontal prior a young
-      track's vertical velocity follows its first two noisy fixes (with 0.25 m
-      of laser noise their difference over 40 ms is uncertain by 9 m/s), and the
-      planner's vertical sense flips with the noise in the little warning a 50 m
-      sensor gives;
+      descend far slower than they fly, and most fly level. With the horizontal
+      prior a young track's vertical velocity follows its first two noisy fixes
+      (with 0.25 m of laser noise their difference over 40 ms is uncertain by
+      9 m/s), the planner's vertical sense flips with the noise, and the
+      volume grown by the track's vertical uncertainty (``inflation``) is so
+      tall that climbing buys nothing in the little warning a 50 m sensor gives.
+      At 1 m/s the fixes outweigh the prior after about half a second (the
+      slope of 12 laser fixes is then known to 0.5 m/s), so a climbing intruder
+      is still learned early;
     * EVASION weighs vertical and horizontal route deviation alike, so the
       planner climbs or descends wherever that buys separation;
     * the escape seeds of :mod:`evade.strategies.mpc` (``escape_directions = 8``):
@@ -121,7 +125,7 @@ PROFILES: dict[str, Profile] = {
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
         evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=8,
-        track_vertical_velocity_std=5.0, reference_from="plan"),
+        track_vertical_velocity_std=1.0, reference_from="plan"),
 }
 PROFILES["daa-local"] = Profile(**{
     **PROFILES["daa"].__dict__, "name": "daa-local", "escape_directions": 0,

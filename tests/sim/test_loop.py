@@ -55,11 +55,11 @@ def test_the_python_records_hold_the_flown_run():
 
 
 def test_the_profile_decides_a_new_tracks_vertical_velocity_prior():
-    """``daa`` and ``daa-local`` start a track's vertical velocity at 5 m/s sigma,
+    """``daa`` and ``daa-local`` start a track's vertical velocity at 1 m/s sigma,
     ``paper`` at the horizontal 20 m/s (NaN in the record);
     ``sensor.track_vertical_velocity_std`` overrides either."""
     base = builtin_scenario("head-on").with_changes(duration_s=1.0)
-    for profile, expected in (("paper", np.nan), ("daa", 5.0), ("daa-local", 5.0)):
+    for profile, expected in (("paper", np.nan), ("daa", 1.0), ("daa-local", 1.0)):
         loop = build_loop(base.with_changes(profile=profile))
         np.testing.assert_equal(loop.tracker.initial_vertical_velocity_std, expected)
         assert loop.tracker.initial_velocity_std == 20.0
