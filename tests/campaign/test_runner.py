@@ -279,3 +279,39 @@ def test_evade_run_reflies_an_encounter_from_the_results_file(campaign, tmp_path
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert report["min_separation_m"] == row["min_separation_m_on"]
     assert report["time_of_min_separation_s"] == row["time_of_min_separation_s_on"]
+
+
+def test_changed_source_changes_every_encounter_and_records_it(tmp_path):
+    base = runner.DistributionSource(SHORT)
+    changed = runner.ChangedSource(base, {"planner.volume_power": 1.0,
+                                          "sensor.noise_std": 0.05})
+    for index in range(3):
+        drawn = base.scenario(SEED, index)
+        flown = changed.scenario(SEED, index)
+        assert flown.planner.volume_power == 1.0 and drawn.planner.volume_power is None
+        assert flown.sensor.noise_std == 0.05
+        assert flown.seed == drawn.seed  # the same encounter, changed
+        assert changed.parameters(flown) == base.parameters(drawn) | {
+            "sensor_noise_std": 0.05}
+    assert changed.record()["changes"] == {"planner.volume_power": 1.0,
+                                           "sensor.noise_std": 0.05}
+    out = tmp_path / RESULTS_NAME
+    result = run_campaign(SHORT, 2, SEED, out_path=out, workers=1, progress=False,
+                          source=changed)
+    for text in result.table["scenario_json"]:
+        assert json.loads(text)["planner"]["volume_power"] == 1.0
+    # resuming with other changes is refused; with the same ones it continues
+    other = runner.ChangedSource(base, {"planner.volume_power": 2.0})
+    with pytest.raises(ConfigError, match="resume"):
+        run_campaign(SHORT, 3, SEED, out_path=out, workers=1, progress=False,
+                     source=other, resume=True)
+    again = run_campaign(SHORT, 3, SEED, out_path=out, workers=1, progress=False,
+                         source=changed, resume=True)
+    assert again.new_encounters == 1
+
+
+@pytest.mark.parametrize("key", ["seed", "name", "profile"])
+def test_changed_source_refuses_the_encounters_own_keys(key):
+    with pytest.raises(ConfigError) as error:
+        runner.ChangedSource(runner.DistributionSource(SHORT), {key: 1})
+    assert error.value.field == key

@@ -120,3 +120,34 @@ def test_bench_campaign_json(app):
     assert data["encounter_steps_per_s"] > 0
     assert data["cases"]["paired"]["steps_off"] > 0
     assert data["cases"]["equipped"]["steps_off"] == 0
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--set", "planner.bogus=1"], "--set planner.bogus"),
+    (["--set", "planner.horizon=1"], "--set planner.horizon"),
+    (["--set", "planner.horizon=50,60"], "--set"),
+    (["--set", "planner.horizon=50", "--set", "planner.horizon=60"], "--set"),
+    (["--set", "seed=3"], "--set seed"),
+    (["--set", "planner.horizon"], "--set"),
+])
+def test_campaign_set_bad_input_is_one_line(app, tmp_path, args, field):
+    out = tmp_path / "c"
+    result = runner.invoke(app, ["campaign", "--n", "2", "--out", str(out), "--workers", "1",
+                                 "--no-progress", *args])
+    _one_line_error(result, field)
+    assert not out.exists()  # refused before any flight or file
+
+
+def test_campaign_set_changes_the_flown_encounters(app, tmp_path):
+    out = tmp_path / "c"
+    result = runner.invoke(app, ["campaign", "--n", "2", "--seed", "3", "--out", str(out),
+                                 "--workers", "1", "--json", "--no-progress", "--no-figures",
+                                 "--set", "planner.volume_power=1",
+                                 "--set", "sensor.detection_probability=1"])
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["changes"] == {"planner.volume_power": 1, "sensor.detection_probability": 1}
+    table = pq.read_table(out / "encounters.parquet").to_pydict()
+    assert table["detection_probability"] == [1.0, 1.0]
+    for text in table["scenario_json"]:
+        assert json.loads(text)["planner"]["volume_power"] == 1.0

@@ -269,7 +269,7 @@ def _threshold_record(threshold: Threshold) -> dict:
 
 def _check_resumable(metadata: dict, expected: dict, path: Path) -> None:
     for key in ("seed", "distribution", "scenario", "profile", "runs", "nmac", "well_clear",
-                "format"):
+                "format", "changes"):
         if metadata.get(key) != expected.get(key):
             raise ConfigError("resume", f"{path} was run with another {key} "
                                         f"({metadata.get(key)!r}); use another --out or "
@@ -348,6 +348,48 @@ class ScenarioSource(DistributionSource):
 
     def record(self) -> dict:
         return {"scenario": json.loads(self.base.model_dump_json())}
+
+
+FIXED_KEYS = ("seed", "name", "profile")
+"""Scenario keys :class:`ChangedSource` refuses: the encounter's own seed and name, and
+the profile (``--profile`` chooses it)."""
+
+
+class ChangedSource:
+    """Another source's encounters, each with the same scenario changes
+    (``evade campaign --set KEY=VALUE``).
+
+    ``changes`` maps dotted scenario keys (:meth:`evade.sim.Scenario.with_changes`,
+    e.g. ``"planner.volume_power"``) to values, in SI units. They apply after the
+    encounter is drawn, to both flights of the pair: the distribution's geometry is
+    sampled as before, so a change to a sampled quantity (a bogey's speed) moves the
+    encounter off its designed closest approach. The changes are stored in the
+    campaign's metadata, so ``--resume`` refuses a campaign flown with other changes,
+    and in every row's ``scenario_json``.
+    """
+
+    def __init__(self, source, changes: dict):
+        for key in changes:
+            if key.split(".")[0] in FIXED_KEYS:
+                raise ConfigError(key, "cannot be changed in a campaign (each encounter has "
+                                       "its own seed and name; --profile sets the profile)")
+        self.source = source
+        self.changes = dict(changes)
+        self.max_bogeys = source.max_bogeys
+        self.profile = getattr(source, "profile", None)
+
+    def scenario(self, seed: int, index: int):
+        """Encounter ``index`` of campaign ``seed``, changed."""
+        return self.source.scenario(seed, index).with_changes(**self.changes)
+
+    def parameter_kinds(self) -> dict[str, str]:
+        return self.source.parameter_kinds()
+
+    def parameters(self, scenario) -> dict:
+        return self.source.parameters(scenario)
+
+    def record(self) -> dict:
+        return {**self.source.record(), "changes": self.changes}
 
 
 def campaign_jobs(source, seed: int, indices: Iterable[int], nmac: Threshold,

@@ -152,6 +152,10 @@ def campaign(
     strategy: Annotated[str, typer.Option(
         "--strategy", help="Avoidance strategy of the equipped flight (evade compare flies "
                            "several).")] = "mpc",
+    assignments: Annotated[list[str] | None, typer.Option(
+        "--set", help="KEY=VALUE: a dotted scenario key changed in every encounter (both "
+                      "flights), e.g. planner.volume_power=1 or sensor.noise_std=0.1; "
+                      "repeat for several keys.", show_default=False)] = None,
     figures: Annotated[bool, typer.Option(
         "--figures/--no-figures", help="Write the campaign figures.")] = True,
     progress: Annotated[bool, typer.Option(
@@ -190,6 +194,9 @@ def campaign(
     if model is not None:
         source = model_source_option(ctx, model, profile, sensor, out)
     distribution = named_distribution(distribution_name, sensor)
+    changes = campaign_changes(assignments)
+    if changes:
+        source = changed_source(source, distribution, profile, changes, seed)
     with OutputLock(out):  # held across the results, the aggregates and the figures
         result = run_campaign(distribution, n, seed, out_path=out / RESULTS_NAME,
                               workers=workers, scheduler=scheduler, resume=resume,
@@ -199,6 +206,8 @@ def campaign(
         agg = dict(result.aggregates)
         if model is not None:
             agg["model"] = model
+        if changes:
+            agg["changes"] = changes
         agg["nmac_threshold"] = nmac_t.to_dict()
         agg["lowc_threshold"] = wc_t.to_dict()
         files = {"results": str(result.path), "metadata": str(result.metadata_path),
@@ -218,6 +227,8 @@ def campaign(
     title = f"evade campaign: seed {seed}, {n} encounters"
     if model is not None:
         title += f", {model} encounter model"
+    if changes:
+        title += ", " + ", ".join(f"{key}={value}" for key, value in changes.items())
     console.print(aggregate_table(title, agg, fmt))
     if result.errors:
         shown = ", ".join(str(e["seed"]) for e in result.errors[:10])
@@ -229,6 +240,49 @@ def campaign(
     if as_json:
         sys.stdout.write(dumps(agg) + "\n")
         sys.stdout.flush()
+
+def campaign_changes(assignments: list[str] | None) -> dict:
+    """``--set KEY=VALUE`` options as ``{dotted key: value}`` (one value per key).
+
+    Raises
+    ------
+    ConfigError
+        A malformed assignment, a key given twice, or more than one value (field ``--set``).
+    """
+    from ..campaign.sweep import parse_assignment
+
+    changes: dict = {}
+    for text in assignments or ():
+        key, values = parse_assignment(text)
+        if len(values) != 1:
+            raise ConfigError("--set", f"{key}: one value per key in a campaign (evade sweep "
+                                       "flies a grid of values)")
+        if key in changes:
+            raise ConfigError("--set", f"{key} given twice")
+        changes[key] = values[0]
+    return changes
+
+
+def changed_source(source, distribution, profile: str, changes: dict, seed: int):
+    """The campaign's encounter source with ``changes`` applied to every encounter,
+    checked on the first encounter so that a bad key or value stops the command before
+    any flight.
+
+    Raises
+    ------
+    ConfigError
+        Field ``--set KEY``: an unknown or fixed key, or a value the scenario refuses.
+    """
+    from ..campaign.runner import ChangedSource, DistributionSource
+
+    base = source if source is not None else DistributionSource(distribution, profile)
+    try:
+        changed = ChangedSource(base, changes)
+        changed.scenario(seed, 0)
+    except ConfigError as error:
+        raise ConfigError(f"--set {error.field}", error.reason) from None
+    return changed
+
 
 def model_source_option(ctx, model: str, profile: str, sensor: str | None, out: Path):
     """The encounter source of ``--model`` (track files, if any, in ``out/tracks``).
