@@ -375,8 +375,6 @@ class ChangedSource:
                                        "its own seed and name; --profile sets the profile)")
         self.source = source
         self.changes = dict(changes)
-        self.max_bogeys = source.max_bogeys
-        self.profile = getattr(source, "profile", None)
 
     def scenario(self, seed: int, index: int):
         """Encounter ``index`` of campaign ``seed``, changed."""
