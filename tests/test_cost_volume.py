@@ -87,3 +87,39 @@ def test_the_paper_form_is_untouched():
     x, u, x_ref, u_ref, obstacle, valid = _setup((3.0, 4.0, 0.0), spread=(9.0, 9.0))
     value, _ = _proximity(paper, x, u, x_ref, u_ref, obstacle, valid)
     assert value == pytest.approx(paper.proximity_gain / (25.0 + 1.0), rel=1e-12)
+
+
+@pytest.mark.parametrize("offset", [(1.0, 0.5, 4.0), (0.0, 0.0, 3.0), (6.0, -2.0, 1.0),
+                                    (0.2, 0.1, 0.0)])
+def test_collision_sphere_adds_eq8_and_matches_finite_differences(offset):
+    """``sphere_weight`` adds lambda w_P / (d^T G d + eps): its value, gradient, Hessian."""
+    weight = 0.2
+    cost = _cost(2.0, sphere_weight=weight)
+    shaped_only = _cost(2.0)
+    x, u, x_ref, u_ref, obstacle, valid = _setup(offset, spread=(1.5, 0.7))
+    value, grad = _proximity(cost, x, u, x_ref, u_ref, obstacle, valid)
+    plain, _ = _proximity(shaped_only, x, u, x_ref, u_ref, obstacle, valid)
+    distance2 = float(np.dot(offset, offset))
+    assert value - plain == pytest.approx(
+        weight * cost.proximity_gain / (distance2 + cost.proximity_epsilon), rel=1e-12)
+    h = 1e-6
+    full, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, valid, 1)
+    bare, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, np.zeros(1, bool),
+                                        1)
+    for i in range(3):
+        e = np.zeros_like(x)
+        e[i] = h
+        plus, gp = _proximity(cost, x + e, u, x_ref, u_ref, obstacle, valid)
+        minus, gm = _proximity(cost, x - e, u, x_ref, u_ref, obstacle, valid)
+        assert grad[i] == pytest.approx((plus - minus) / (2 * h), rel=1e-5, abs=1e-9)
+        assert (full - bare)[:3, i] == pytest.approx(((gp - gm) / (2 * h))[:3], rel=1e-4,
+                                                     abs=1e-5)
+
+
+def test_collision_sphere_pushes_sideways_under_the_lid():
+    """Near the cylinder's axis the flat lid gives no sideways gradient; the sphere does."""
+    x, u, x_ref, u_ref, obstacle, valid = _setup((0.5, 0.5, 4.0))
+    _, lid = _proximity(_cost(2.0, inflation=0.0), x, u, x_ref, u_ref, obstacle, valid)
+    _, both = _proximity(_cost(2.0, inflation=0.0, sphere_weight=0.2), x, u, x_ref, u_ref,
+                         obstacle, valid)
+    assert abs(both[0]) > 20.0 * abs(lid[0]) and abs(both[1]) > 20.0 * abs(lid[1])

@@ -80,6 +80,7 @@ class CostParams(NamedTuple):
     volume_extent: tuple  # (R, H) [m] the penalty is shaped to; (0, 0): the paper's G form
     volume_power: float  # p of the rounded cylinder (1: ellipsoid)
     inflation: float  # kappa: sigmas of prediction uncertainty added to R and H
+    sphere_weight: float  # lambda: weight of the collision-sphere term added to the shaped one
 
 
 @inline_kernel
@@ -143,16 +144,28 @@ def _shaped(cost, sigma_h, sigma_z, dx, dy, dz):
             bp = b ** power
         total = ap + bp
         if total <= 0.0:
-            return 1.0 / cost.proximity_epsilon, 0.0, 0.0, 0.0
+            return (1.0 + cost.sphere_weight) / cost.proximity_epsilon, 0.0, 0.0, 0.0
         s = total ** (1.0 / power)
         ds_da = s * ap / (a * total) if a > 0.0 else 0.0
         ds_db = s * bp / (b * total) if b > 0.0 else 0.0
     denominator = base * base * s + cost.proximity_epsilon
     value = 1.0 / denominator
     scale = -base * base * value * value
-    return (value, scale * ds_da * 2.0 * dx / (radius * radius),
-            scale * ds_da * 2.0 * dy / (radius * radius),
-            scale * ds_db * 2.0 * dz / (height * height))
+    gx = scale * ds_da * 2.0 * dx / (radius * radius)
+    gy = scale * ds_da * 2.0 * dy / (radius * radius)
+    gz = scale * ds_db * 2.0 * dz / (height * height)
+    weight = cost.sphere_weight
+    if weight > 0.0:
+        # the collision sphere: the cylinder's flat lid gives no reason to move sideways
+        # near its axis, but a collision is judged by the 3-D distance
+        g0, g1, g2 = cost.proximity_shape
+        inverse = 1.0 / (g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon)
+        value += weight * inverse
+        factor = -2.0 * weight * inverse * inverse
+        gx += factor * g0 * dx
+        gy += factor * g1 * dy
+        gz += factor * g2 * dz
+    return value, gx, gy, gz
 
 
 @inline_kernel
@@ -450,6 +463,7 @@ class CostWeights:
     volume_extent: tuple[float, float] = (0.0, 0.0)  # (R, H) [m]; (0, 0): the paper's G
     volume_power: float = 1.0  # exponent of the rounded cylinder (module doc)
     inflation: float = 0.0  # kappa [sigmas]
+    sphere_weight: float = 0.0  # lambda, the collision sphere of the shaped penalty
 
     def __post_init__(self):
         if not isinstance(self.mode, str):
@@ -485,7 +499,8 @@ class CostWeights:
         for name in ("heading", "terminal_factor", "speed_limit", "climb_limit",
                      "descent_limit", "altitude_floor", "admissible_weight",
                      "proximity_gain", "proximity_epsilon", "proximity_radius",
-                     "obstacle_gain", "obstacle_epsilon", "volume_power", "inflation"):
+                     "obstacle_gain", "obstacle_epsilon", "volume_power", "inflation",
+                     "sphere_weight"):
             yield name, getattr(self, name)
 
     def replace(self, **changes) -> CostWeights:
@@ -538,6 +553,7 @@ def build_cost(model, weights: CostWeights, hills=None, buildings=None) -> CostP
         volume_extent=tuple(float(v) for v in weights.volume_extent),
         volume_power=float(weights.volume_power),
         inflation=float(weights.inflation),
+        sphere_weight=float(weights.sphere_weight),
     )
 
 

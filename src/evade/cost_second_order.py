@@ -70,6 +70,7 @@ class HessianTerms(NamedTuple):
     volume_extent: tuple  # (R, H) [m] of the volume-shaped penalty; (0, 0): the paper's G
     volume_power: float
     inflation: float
+    sphere_weight: float
 
 
 @inline_kernel
@@ -80,7 +81,7 @@ def hessian_terms(cost):
                         cost.admissible_weight, cost.proximity_gain, cost.proximity_shape,
                         cost.proximity_epsilon, cost.proximity_radius, cost.obstacle_gain,
                         cost.obstacle_epsilon, cost.volume_extent, cost.volume_power,
-                        cost.inflation)
+                        cost.inflation, cost.sphere_weight)
 
 
 @inline_kernel
@@ -177,12 +178,18 @@ def proximity_hessian(terms, dx, dy, dz, lxx):
     radius = terms.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return
+    g_form_hessian(terms, terms.proximity_gain, dx, dy, dz, lxx)
+
+
+@inline_kernel
+def g_form_hessian(terms, gain, dx, dy, dz, lxx):
+    """Add the Hessian of ``gain / (d^T G d + epsilon)`` (eq. 8's form) into ``lxx``."""
     p0, p1, p2 = terms.position_index
     g0, g1, g2 = terms.proximity_shape
     denominator = g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + terms.proximity_epsilon
     inv = 1.0 / denominator
-    outer = 8.0 * terms.proximity_gain * inv * inv * inv
-    diagonal = -2.0 * terms.proximity_gain * inv * inv
+    outer = 8.0 * gain * inv * inv * inv
+    diagonal = -2.0 * gain * inv * inv
     gdx = g0 * dx
     gdy = g1 * dy
     gdz = g2 * dz
@@ -204,10 +211,14 @@ def shaped_proximity_hessian(terms, dx, dy, dz, sigma_h, sigma_z, lxx):
         P = 1 / (R^2 s + eps),  s = (a^p + b^p)^(1/p),  a = rho^2 / R_k^2,  b = dz^2 / H_k^2
         d2P = 2 R^4 (grad s)(grad s)^T / D^3 - R^2 d2s / D^2
         d2s = s_aa ga ga^T + s_ab (ga gb^T + gb ga^T) + s_bb gb gb^T + s_a d2a + s_b d2b
+
+    plus the collision sphere's ``lambda w_P / (d^T G d + eps)`` (``sphere_weight``).
     """
     radius = terms.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
         return
+    if terms.sphere_weight > 0.0:
+        g_form_hessian(terms, terms.sphere_weight * terms.proximity_gain, dx, dy, dz, lxx)
     p0, p1, p2 = terms.position_index
     base = terms.volume_extent[0]
     r_k = base + terms.inflation * sigma_h

@@ -16,13 +16,19 @@ profile decides and the scenario leaves unset takes the profile's value.
     * the penalty is shaped to the protected volume grown by a margin (a
       rounded cylinder, ``volume_margin``), so a few metres of climb count as
       much as tens of metres sideways, as the cylinder says they should;
+    * the collision sphere is added to that penalty (``sphere_weight`` = 0.1 of
+      eq. (8) with G = I): the cylinder's flat lid gives no reason to move
+      sideways near its axis, so an escape by climb or descent alone left a
+      near head-on intruder 0.8-1.6 m to the side and 4.7-4.8 m below, clear of
+      the cylinder's half-height but inside the 5 m collision sphere;
     * the volume around each prediction grows with the prediction's
-      uncertainty (``inflation`` sigmas of the track's position covariance
+      uncertainty (``inflation`` = 0.25 sigmas of the track's position covariance
       propagated over the horizon, DAIDALUS's sensor-uncertainty mitigation),
-      so a young track is given a wide berth rather than a confident side;
+      so a young track is given a wider berth rather than a confident side;
     * alerting is time-based as well as distance-based: EVASION starts when the
       plan is predicted to enter the grown volume within ``alert_time_s``, or
-      within sigma_c; the critical gain acts when the plan enters it;
+      within sigma_c; the critical gain (``critical_gain_factor`` = 8, the
+      paper's 3) acts when the plan enters it;
     * a co-altitude tie is broken vertically as well as laterally, in the sense
       that leaves more vertical separation at the closest approach when held at
       the vehicle's climb or descent limit from its present vertical speed (the
@@ -107,6 +113,8 @@ class Profile:
     track_vertical_velocity_std: float | None = None
     # where the course reference starts: "position" (the measured position) or "plan"
     reference_from: str = "position"
+    # weight of the collision sphere added to the volume-shaped penalty (cost.py)
+    sphere_weight: float = 0.0
 
 
 PROFILES: dict[str, Profile] = {
@@ -121,11 +129,11 @@ PROFILES: dict[str, Profile] = {
         name="daa", description="built for the sNMAC cylinder: volume-shaped penalty, "
                                 "uncertainty inflation, time-based alerting, vertical "
                                 "tie-break on settled tracks, escape seeds",
-        volume_shaped=True, volume_margin=0.35, volume_power=2.0, inflation=1.0,
+        volume_shaped=True, volume_margin=0.35, volume_power=2.0, inflation=0.25,
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
-        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=3.0, escape_directions=8,
-        track_vertical_velocity_std=1.0, reference_from="plan"),
+        evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=8.0, escape_directions=8,
+        track_vertical_velocity_std=1.0, reference_from="plan", sphere_weight=0.1),
 }
 PROFILES["daa-local"] = Profile(**{
     **PROFILES["daa"].__dict__, "name": "daa-local", "escape_directions": 0,
@@ -156,11 +164,13 @@ def resolve(scenario) -> dict:
     for name, value in (("volume_margin", planner.volume_margin),
                         ("volume_power", planner.volume_power),
                         ("inflation", planner.inflation),
+                        ("sphere_weight", planner.sphere_weight),
                         ("escape_directions", planner.escape_directions),
                         ("reference_from", planner.reference_from),
                         ("track_vertical_velocity_std",
                          scenario.sensor.track_vertical_velocity_std),
                         ("alert_time_s", supervisor.alert_time_s),
+                        ("critical_gain_factor", supervisor.critical_gain_factor),
                         ("vertical_tie", supervisor.vertical_tie),
                         ("settle_detections", supervisor.settle_detections),
                         ("settle_velocity_std", supervisor.settle_velocity_std),

@@ -28,6 +28,7 @@ from evade.optim.reference import (  # noqa: E402
     solve_reference,
 )
 from evade.optim.solver import GradientSolver, OptimalControlProblem, default_settings  # noqa: E402
+from evade.profiles import resolve  # noqa: E402
 from evade.sim import builtin_scenario, simulate  # noqa: E402
 from evade.supervisor import EVASION_WEIGHTS, NORMAL_WEIGHTS  # noqa: E402
 from evade.vehicles.planning import RotorcraftPlanningModel  # noqa: E402
@@ -108,7 +109,7 @@ def _mode_weights(result, k):
                                       **scenario.evasion_weights.overrides())
     if result.critical[k]:
         weights = weights.replace(
-            proximity_gain=weights.proximity_gain * scenario.supervisor.critical_gain_factor)
+            proximity_gain=weights.proximity_gain * resolve(scenario)["critical_gain_factor"])
     return weights
 
 

@@ -32,9 +32,10 @@ if not ipopt_reference_available():  # pragma: no cover - casadi without the IPO
 SHAPED = dict(volume_extent=(20.6, 6.2), volume_power=2.0, inflation=1.0)
 
 
-def shaped_problem(power=2.0, spread=True):
+def shaped_problem(power=2.0, spread=True, sphere_weight=0.0):
     """A head-on bogey 45 m ahead, 2 m left and 1 m up at 10 m/s, with 1-sigma spreads
-    growing from 0.3 m along the horizon (5-column obstacle rows)."""
+    growing from 0.3 m along the horizon (5-column obstacle rows); ``sphere_weight`` adds
+    the collision sphere to the shaped penalty."""
     start = np.array([0.0, 0.0, 10.0])
     route = straight_route([0.0, 0.0, 10.0], 0.0, 600.0)
     x0, _ = MODEL.trim(start, [3.0, 0.0, 0.0])
@@ -44,24 +45,27 @@ def shaped_problem(power=2.0, spread=True):
         growth = 0.3 + 0.02 * np.arange(N + 1)
         sigmas = np.stack([growth, 0.5 * growth], axis=-1)[None]
         positions = np.concatenate([positions, sigmas], axis=-1)
-    weights = EVASION_WEIGHTS.replace(**dict(SHAPED, volume_power=power))
+    weights = EVASION_WEIGHTS.replace(**dict(SHAPED, volume_power=power,
+                                             sphere_weight=sphere_weight))
     problem = OptimalControlProblem.build(MODEL, build_cost(MODEL, weights), x_ref, u_ref,
                                           positions)
     return problem, x0
 
 
-@pytest.mark.parametrize("power, spread", [(2.0, True), (1.0, True), (2.0, False)])
-def test_ipopt_poses_the_volume_shaped_problem(power, spread):
-    problem, x0 = shaped_problem(power, spread)
+@pytest.mark.parametrize("power, spread, sphere", [(2.0, True, 0.0), (1.0, True, 0.0),
+                                                   (2.0, False, 0.0), (2.0, True, 0.1)])
+def test_ipopt_poses_the_volume_shaped_problem(power, spread, sphere):
+    problem, x0 = shaped_problem(power, spread, sphere)
     result = solve_reference(problem, x0)
     assert result.success, result.status
     # IPOPT's own objective at its solution is the compiled cost at the same inputs
     assert result.cost == pytest.approx(result.cost_check, rel=1e-9, abs=1e-9)
 
 
+@pytest.mark.parametrize("sphere", [0.0, 0.1])
 @pytest.mark.parametrize("solver", [GradientSolver, DDPSolver])
-def test_both_solvers_reach_ipopts_optimum_on_the_shaped_cost(solver):
-    problem, x0 = shaped_problem()
+def test_both_solvers_reach_ipopts_optimum_on_the_shaped_cost(solver, sphere):
+    problem, x0 = shaped_problem(sphere_weight=sphere)
     settings = default_settings(max_iterations=5000, tolerance=1e-7, cost_tolerance=0.0,
                                 time_budget=0.0)
     ours = solver(MODEL, N, settings).solve(problem, x0, problem.u_ref)

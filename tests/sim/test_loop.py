@@ -135,3 +135,24 @@ def test_an_evasion_keeps_the_reference_at_the_measured_position():
     measured = np.asarray(loop.rec.measured)[0, steps - 1, :3]  # the last period's y
     np.testing.assert_array_equal(host.reference_anchor, measured)
     assert np.max(np.abs(host.x0[:3] - measured)) > 0.0  # the plan start differs (wind)
+
+
+def test_the_profile_decides_the_critical_gain_and_the_collision_sphere():
+    """``daa`` multiplies the proximity gain by 8 while the plan enters the volume and adds
+    the collision sphere (lambda 0.1); ``paper`` keeps the factor 3 and no sphere; a
+    scenario's own value overrides either."""
+    base = builtin_scenario("head-on").with_changes(duration_s=1.0)
+    for profile, factor, sphere in (("paper", 3.0, 0.0), ("daa", 8.0, 0.1),
+                                    ("daa-local", 8.0, 0.1)):
+        loop = build_loop(base.with_changes(profile=profile))
+        costs = loop.strategies[0].costs
+        assert costs.critical.proximity_gain == factor * costs.evasion.proximity_gain
+        assert loop.supervisor.critical_gain_factor == factor
+        assert costs.evasion.sphere_weight == sphere == costs.critical.sphere_weight
+        assert costs.normal.sphere_weight == 0.0
+    loop = build_loop(base.with_changes(**{"profile": "daa",
+                                           "supervisor.critical_gain_factor": 5.0,
+                                           "planner.sphere_weight": 0.0}))
+    costs = loop.strategies[0].costs
+    assert costs.critical.proximity_gain == 5.0 * costs.evasion.proximity_gain
+    assert costs.evasion.sphere_weight == 0.0

@@ -24,7 +24,8 @@ The cost is written term by term as in :mod:`evade.cost`:
   ``k`` (stages ``k = 0 .. N-1`` at ``x_k``, the terminal cost at ``x_N``), the
   ``sigma_min`` variant by ``if_else``, and the penalty shaped to a protected
   volume (``volume_extent``, ``volume_power``, ``inflation`` with the obstacle
-  rows' uncertainty columns) when the cost has one;
+  rows' uncertainty columns, and the collision sphere's ``sphere_weight``) when the
+  cost has one;
 * the terminal weights ``Q_F``.
 
 The horizontal speed inside ``S(x)`` is ``sqrt(vx^2 + vy^2 + 1e-12)`` (the same
@@ -131,7 +132,13 @@ def _symbolic_shaped_penalty(cost, obstacles, l, dx, dy, dz):
     b = dz * dz / (height * height)
     power = float(cost.volume_power)
     s = a + b if power == 1.0 else (a**power + b**power) ** (1.0 / power)
-    return 1 / (base * base * s + cost.proximity_epsilon)
+    value = 1 / (base * base * s + cost.proximity_epsilon)
+    weight = float(getattr(cost, "sphere_weight", 0.0))
+    if weight > 0.0:
+        g = cost.proximity_shape
+        value += weight / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz
+                           + cost.proximity_epsilon)
+    return value
 
 
 def _symbolic_state_cost(ca, cost, weights, x, x_ref, obstacles):

@@ -140,7 +140,7 @@ def _checked_cost(cost, model) -> CostParams:
         for name in ("speed_limit", "climb_limit", "descent_limit", "altitude_floor",
                      "admissible_weight", "proximity_gain", "proximity_epsilon",
                      "proximity_radius", "obstacle_gain", "obstacle_epsilon",
-                     "volume_power", "inflation"):
+                     "volume_power", "inflation", "sphere_weight"):
             fields[name] = float(getattr(cost, name))
     except (TypeError, ValueError) as error:
         raise ConfigError("cost", f"fields must be numbers ({error})") from None
@@ -155,8 +155,9 @@ def _checked_cost(cost, model) -> CostParams:
         raise ConfigError("cost", "position/velocity/heading indices do not fit the model")
     if len(fields["volume_extent"]) != 2 or min(fields["volume_extent"]) < 0:
         raise ConfigError("cost", "volume_extent must be (R, H) >= 0 [m]")
-    if fields["volume_power"] < 1 or fields["inflation"] < 0:
-        raise ConfigError("cost", "volume_power must be >= 1 and inflation >= 0")
+    if fields["volume_power"] < 1 or fields["inflation"] < 0 or fields["sphere_weight"] < 0:
+        raise ConfigError("cost", "volume_power must be >= 1, inflation and sphere_weight "
+                                  ">= 0")
     for name, value in fields.items():
         values = value if isinstance(value, tuple) else (value,)
         if not all(np.isfinite(values)):

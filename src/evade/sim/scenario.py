@@ -329,6 +329,8 @@ class PlannerSpec(_Strict):
         None  # 1, or >= 2
     inflation: Annotated[float, _Number, Field(ge=0, le=10, allow_inf_nan=False)] | None = \
         None  # sigmas of prediction uncertainty added
+    sphere_weight: Annotated[float, _Number, Field(ge=0, le=100, allow_inf_nan=False)] | \
+        None = None  # weight of the collision sphere added to the volume-shaped penalty
     escape_directions: Integer(0, 64) | None = None  # horizontal escape seeds (0: none)
     # where the NORMAL course reference starts: the plan's start x0, or the measured position
     reference_from: Literal["plan", "position"] | None = None
@@ -340,8 +342,9 @@ class SupervisorSpec(_Strict):
     release_margin: NonNegativeLength = 5.0
     release_hold: Annotated[float, _Number, Field(ge=0, le=MAX_DURATION_S,
                                                   allow_inf_nan=False)] = 1.0  # s
+    # None: the profile's (paper 3, daa 8)
     critical_gain_factor: Annotated[float, _Number, Field(ge=1, le=MAX_MAGNITUDE,
-                                                          allow_inf_nan=False)] = 3.0
+                                                          allow_inf_nan=False)] | None = None
     tie_tolerance: NonNegativeLength = 1.0
     tie_accel: NonNegative = 2.0
     tie_offset: NonNegativeLength = 4.0

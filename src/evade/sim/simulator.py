@@ -342,14 +342,15 @@ def _mode_costs(scenario: Scenario, vehicle_profile, model, behaviour, hills, bu
     if behaviour["volume_shaped"]:
         shaped = dict(volume_extent=(grown.horizontal_m, grown.vertical_m),
                       volume_power=float(behaviour["volume_power"]),
-                      inflation=float(behaviour["inflation"]))
+                      inflation=float(behaviour["inflation"]),
+                      sphere_weight=float(behaviour["sphere_weight"]))
     evasion = vehicle_profile.cost_weights("evasion")
     position = dict(vehicle_profile.evasion_weights).get("position",
                                                          tuple(behaviour["evasion_position"]))
     evasion = evasion.replace(**{"proximity_radius": radius, "position": tuple(position),
                                  **shaped, **scenario.evasion_weights.overrides()})
     critical = evasion.replace(
-        proximity_gain=evasion.proximity_gain * scenario.supervisor.critical_gain_factor)
+        proximity_gain=evasion.proximity_gain * float(behaviour["critical_gain_factor"]))
     return ModeCosts(*(build_cost(model, w, hills=hills, buildings=buildings)
                        for w in (normal, evasion, critical)))
 
@@ -375,8 +376,8 @@ def _supervisor_params(scenario: Scenario, model, behaviour, costs):
     return default_supervisor_params(
         caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
         release_margin=sup.release_margin, release_hold=sup.release_hold,
-        critical_gain_factor=sup.critical_gain_factor, tie_tolerance=sup.tie_tolerance,
-        tie_accel=sup.tie_accel, tie_offset=sup.tie_offset,
+        critical_gain_factor=float(behaviour["critical_gain_factor"]),
+        tie_tolerance=sup.tie_tolerance, tie_accel=sup.tie_accel, tie_offset=sup.tie_offset,
         standoff_progress=sup.standoff_progress, standoff_offset=sup.standoff_offset, **rules)
 
 
