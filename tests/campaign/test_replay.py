@@ -75,9 +75,11 @@ def test_replay_reproduces_the_recorded_cpa_unequipped_and_avoids_it_equipped(tm
     assert off["min_separation_m"] == pytest.approx(rec, abs=interpolation_error + 0.05)
     assert off["nmac"] is True and off["evasion_activations"] == 0
     assert off["max_deviation_m"] < 0.05
-    # equipped: out of the sNMAC cylinder
+    # equipped: out of the sNMAC cylinder (continuous time), sideways or above/below it
     assert on["nmac"] is False
-    assert on["min_separation_m"] > 15.24 * 0.99
+    assert (on["horizontal_separation_at_min_m"] >= 15.24
+            or on["vertical_separation_at_min_m"] >= 4.57)
+    assert on["min_separation_m"] > 2.0 * 4.57
     for side in (on, off):
         for key in ("min_separation_m", "nmac", "loss_of_well_clear", "max_deviation_m",
                     "recorded_min_separation_m"):

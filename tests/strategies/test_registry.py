@@ -67,15 +67,20 @@ def test_vehicle_limits_bind_every_strategy(head_on_results, name):
     assert np.all(u[:, 2] >= -limits.max_descent - 1e-9)
 
 
-def test_the_potential_field_avoids_a_slow_bogey_but_not_a_fast_one():
+def test_the_potential_field_avoids_a_slow_bogey_but_barely_a_fast_one():
+    """Without a horizon the field pushes only once the bogey is close: at 10 m/s it
+    scrapes past near the 5 m collision radius (with the daa profile's penalty, the
+    collision sphere and the critical gain of 8, at 5.1 m; with the earlier penalty it
+    collided), where the MPC on the same penalty keeps outside the sNMAC radius."""
     def fly(strategy, speed):
         return simulate(HEAD_ON.with_changes(strategy=strategy, bogeys=[
             {"speed": speed, "offset_m": 3.0, "start_range_m": 90.0}])).metrics
 
     assert fly("none", 3.0).collision and fly("none", 10.0).collision
     assert not fly("potential-field", 3.0).collision
-    assert fly("potential-field", 10.0).collision  # the reason above: no horizon
-    assert not fly("mpc", 10.0).collision
+    field, mpc = fly("potential-field", 10.0), fly("mpc", 10.0)
+    assert field.min_separation_m < 1.5 * 5.0  # the reason above: no horizon
+    assert not mpc.collision and mpc.min_separation_m > 15.24
 
 
 def _velocity_change(result) -> float:
