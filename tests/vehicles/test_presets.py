@@ -168,3 +168,16 @@ def test_the_fixed_wing_preset_plans_an_evasion_at_100_m_s():
     quiet = OptimalControlProblem.build(model, cost, x_ref, u_ref)
     calm = solve_trajectory(quiet, x0, u0=u_ref, settings=default_settings(time_budget=0.0))
     np.testing.assert_allclose(calm.x[:, :3], x_ref[:, :3], atol=1e-6)
+
+
+def test_manned_profiles_keep_the_daa_settings_they_were_tuned_with():
+    """No collision sphere (the NMAC cylinder's 30.5 m half-height clears any collision),
+    1 sigma of inflation and the critical gain of 3; the r50 takes the profile's own."""
+    for name in ("light-helicopter", "fixed-wing"):
+        overrides = vehicle_profile(name).scenario_overrides()
+        assert overrides["planner.sphere_weight"] == 0.0
+        assert overrides["planner.inflation"] == 1.0
+        assert overrides["supervisor.critical_gain_factor"] == 3.0
+    r50 = vehicle_profile("r50").scenario_overrides()
+    assert not {"planner.sphere_weight", "planner.inflation",
+                "supervisor.critical_gain_factor"} & set(r50)

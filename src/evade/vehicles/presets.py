@@ -191,6 +191,20 @@ def _frozen(**values) -> Mapping:
     return MappingProxyType(dict(values))
 
 
+MANNED_SPHERE_WEIGHT = 0.0
+"""The manned profiles fly without the ``daa`` profile's collision sphere
+(``planner.sphere_weight``): it is there because the sNMAC's 4.57 m half-height lies
+inside a small UAS's 5 m collision sphere, so a climb that clears the cylinder can still
+collide. The manned NMAC cylinder is 30.5 m high, and clearing it clears any collision;
+with the sphere, the light helicopter's packaged crossing (`evade replay`) deviated 552 m
+instead of 255 m."""
+MANNED_INFLATION = 1.0
+"""Sigmas of prediction uncertainty the manned profiles add to the volume: the ``daa``
+value they were tuned with (the small-UAS ``daa`` profile now adds 0.25). ADS-B's
+position uncertainty (NACp 9: 12 m per axis) is what the inflation is for; at 0.25 the
+light helicopter's packaged crossing climbed 75 m and was not back on its track by the
+end of the file (at 1: back 43.8 s after the closest approach)."""
+
 EVASION_PROXIMITY_GAIN = 1.0e5
 """w_P of the manned profiles' EVASION cost (chosen, module doc "EVASION"; was 2000)."""
 EVASION_POSITION_WEIGHT = 1.0
@@ -266,7 +280,8 @@ _HELICOPTER_PROFILE = VehicleProfile(
     max_speed=float(LIGHT_HELICOPTER.max_speed),
     cruise_speed=50.0,  # m/s, chosen (97 kt)
     # 40 s of preview: closing at 150 m/s with a 100 m/s intruder, 6 km (chosen)
-    planner=_frozen(horizon=160, dt=0.25, max_iterations=100, time_budget_ms=50.0),
+    planner=_frozen(horizon=160, dt=0.25, max_iterations=100, time_budget_ms=50.0,
+                    sphere_weight=MANNED_SPHERE_WEIGHT, inflation=MANNED_INFLATION),
     supervisor=_manned_supervisor(tie_tolerance=20.0, tie_offset=40.0, hold=3.0,
                                   standoff=True),
     normal_weights=_manned_weights(50.0, LIGHT_HELICOPTER, evasion=False),
@@ -286,7 +301,8 @@ _FIXED_WING_PROFILE = VehicleProfile(
     max_speed=float(FIXED_WING.max_speed),
     cruise_speed=float(FIXED_WING.cruise_speed),
     # 60 s of preview (module doc); the control period is the planning step
-    planner=_frozen(horizon=120, dt=0.5, max_iterations=100, time_budget_ms=100.0),
+    planner=_frozen(horizon=120, dt=0.5, max_iterations=100, time_budget_ms=100.0,
+                    sphere_weight=MANNED_SPHERE_WEIGHT, inflation=MANNED_INFLATION),
     supervisor=_manned_supervisor(tie_tolerance=30.0, tie_offset=60.0, hold=5.0,
                                   standoff=False),
     normal_weights=_manned_weights(float(FIXED_WING.cruise_speed), FIXED_WING, evasion=False),
