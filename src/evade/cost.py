@@ -34,6 +34,9 @@ separation by ``(R/H)^2``, and the volume grows with the 1-sigma uncertainty
 ``(sigma_h, sigma_z)`` of each prediction, the 4th and 5th columns of the
 obstacle rows (``inflation`` = kappa; the DAIDALUS-style sensor-uncertainty
 mitigation). Obstacle rows are ``[x, y, z]`` or ``[x, y, z, sigma_h, sigma_z]``.
+The collision sphere ``lambda / (d^T G d + epsilon)`` (``sphere_weight`` = lambda, eq. (8)'s
+own form) is added to ``P``: near the cylinder's axis its flat lid has no sideways
+gradient, and a small UAS's 5 m collision sphere reaches above the sNMAC's 4.57 m lid.
 
 ``Q``, ``R`` and ``Q_F`` are diagonal. The proximity penalty has the paper's two
 variants: always on (``sigma_min <= 0``), or on only while the 3-D distance is
