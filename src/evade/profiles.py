@@ -19,7 +19,7 @@ profile decides and the scenario leaves unset takes the profile's value.
     * the collision sphere is added to that penalty (``sphere_weight`` = 0.1 of
       eq. (8) with G = I): the cylinder's flat lid gives no reason to move
       sideways near its axis, so an escape by climb or descent alone left a
-      near head-on intruder 0.8-1.6 m to the side and 4.7-4.8 m below, clear of
+      near head-on intruder 0.8-1.6 m to the side and 4.7-4.8 m off vertically, clear of
       the cylinder's half-height but inside the 5 m collision sphere;
     * the volume around each prediction grows with the prediction's
       uncertainty (``inflation`` = 0.25 sigmas of the track's position covariance
