@@ -36,6 +36,23 @@ def _proximity(cost, x, u, x_ref, u_ref, obstacle, valid):
     return value - bare, lx - lx0
 
 
+def _check_finite_differences(cost, grad, x, u, x_ref, u_ref, obstacle, valid, h=1e-6):
+    """The penalty's gradient ``grad`` against central differences of its value, and its
+    Hessian's position block against central differences of the gradient."""
+    full, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, valid, 1)
+    bare, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, np.zeros(1, bool),
+                                        1)
+    for i in range(3):
+        e = np.zeros_like(x)
+        e[i] = h
+        plus, gp = _proximity(cost, x + e, u, x_ref, u_ref, obstacle, valid)
+        minus, gm = _proximity(cost, x - e, u, x_ref, u_ref, obstacle, valid)
+        assert grad[i] == pytest.approx((plus - minus) / (2 * h), rel=1e-5, abs=1e-9)
+        column = (gp - gm) / (2 * h)
+        # central differences of a term cubic in dz (at dz = 0) carry an O(h^2) error
+        assert (full - bare)[:3, i] == pytest.approx(column[:3], rel=1e-4, abs=1e-5)
+
+
 @pytest.mark.parametrize("power", [1.0, 2.0, 3.0])
 @pytest.mark.parametrize("offset", [(8.0, 3.0, 1.0), (2.0, -1.0, 4.0), (20.0, 0.5, -2.0),
                                     (0.3, 0.2, 0.0), (0.0, 0.0, 3.0)])
@@ -49,19 +66,7 @@ def test_value_gradient_and_hessian_match_finite_differences(power, offset):
     s = (a ** power + b ** power) ** (1.0 / power)
     assert value == pytest.approx(cost.proximity_gain / (R * R * s + cost.proximity_epsilon),
                                   rel=1e-12)
-    h = 1e-6
-    for i in range(3):
-        e = np.zeros_like(x)
-        e[i] = h
-        plus, gp = _proximity(cost, x + e, u, x_ref, u_ref, obstacle, valid)
-        minus, gm = _proximity(cost, x - e, u, x_ref, u_ref, obstacle, valid)
-        assert grad[i] == pytest.approx((plus - minus) / (2 * h), rel=1e-5, abs=1e-9)
-        full, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, valid, 1)
-        bare, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle,
-                                            np.zeros(1, bool), 1)
-        column = (gp - gm) / (2 * h)
-        # central differences of a term cubic in dz (at dz = 0) carry an O(h^2) error
-        assert (full - bare)[:3, i] == pytest.approx(column[:3], rel=1e-4, abs=1e-5)
+    _check_finite_differences(cost, grad, x, u, x_ref, u_ref, obstacle, valid)
 
 
 def test_inflation_grows_the_volume_with_uncertainty():
@@ -102,18 +107,7 @@ def test_collision_sphere_adds_eq8_and_matches_finite_differences(offset):
     distance2 = float(np.dot(offset, offset))
     assert value - plain == pytest.approx(
         weight * cost.proximity_gain / (distance2 + cost.proximity_epsilon), rel=1e-12)
-    h = 1e-6
-    full, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, valid, 1)
-    bare, _, _ = evaluate_stage_hessian(cost, x, u, x_ref, u_ref, obstacle, np.zeros(1, bool),
-                                        1)
-    for i in range(3):
-        e = np.zeros_like(x)
-        e[i] = h
-        plus, gp = _proximity(cost, x + e, u, x_ref, u_ref, obstacle, valid)
-        minus, gm = _proximity(cost, x - e, u, x_ref, u_ref, obstacle, valid)
-        assert grad[i] == pytest.approx((plus - minus) / (2 * h), rel=1e-5, abs=1e-9)
-        assert (full - bare)[:3, i] == pytest.approx(((gp - gm) / (2 * h))[:3], rel=1e-4,
-                                                     abs=1e-5)
+    _check_finite_differences(cost, grad, x, u, x_ref, u_ref, obstacle, valid)
 
 
 def test_collision_sphere_pushes_sideways_under_the_lid():

@@ -133,7 +133,7 @@ def _symbolic_shaped_penalty(cost, obstacles, l, dx, dy, dz):
     power = float(cost.volume_power)
     s = a + b if power == 1.0 else (a**power + b**power) ** (1.0 / power)
     value = 1 / (base * base * s + cost.proximity_epsilon)
-    weight = float(getattr(cost, "sphere_weight", 0.0))
+    weight = float(cost.sphere_weight)
     if weight > 0.0:
         g = cost.proximity_shape
         value += weight / (g[0] * dx * dx + g[1] * dy * dy + g[2] * dz * dz
