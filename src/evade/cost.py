@@ -43,6 +43,12 @@ variants: always on (``sigma_min <= 0``), or on only while the 3-D distance is
 below ``sigma_min`` (the paper's second scenario). The supervisor chooses the
 parameter set (``CostParams``) of each mode.
 
+The horizon loops are compiled once per penalty form: the kernels below take
+``shaped`` (:func:`is_shaped`), and each loop passes it as a literal ``True`` or
+``False`` to an inlined copy of itself, so that neither form's code is in the other's
+loop (with both in one loop the paper's G form ran 1.8 times slower, though the
+shaped branch was never taken).
+
 All kernels take one :class:`CostParams` record; weights are per state or per
 input in the model's own order, and ``position_index`` / ``velocity_index`` /
 ``heading_index`` tell the cost which states are the position [m], the velocity
@@ -111,6 +117,12 @@ def weight_arrays(cost):
 
 
 @inline_kernel
+def is_shaped(cost):
+    """True when the penalty is shaped to a protected volume (``volume_extent`` > 0)."""
+    return cost.volume_extent[0] > 0.0
+
+
+@inline_kernel
 def proximity_penalty(cost, dx, dy, dz):
     """Eq. (8) for the offset ``(dx, dy, dz)`` [m] of the vehicle from a bogey."""
     radius = cost.proximity_radius
@@ -172,11 +184,11 @@ def _shaped(cost, sigma_h, sigma_z, dx, dy, dz):
 
 
 @inline_kernel
-def proximity_term(cost, sigma_h, sigma_z, dx, dy, dz):
-    """Eq. (8), or its volume-shaped form, for the vehicle's offset ``(dx, dy, dz)`` [m]
-    from a predicted bogey position with 1-sigma spreads ``(sigma_h, sigma_z)`` [m]
-    (without the gain w_P)."""
-    if cost.volume_extent[0] <= 0.0:
+def proximity_term(cost, shaped, sigma_h, sigma_z, dx, dy, dz):
+    """Eq. (8), or its volume-shaped form (``shaped``, :func:`is_shaped`), for the
+    vehicle's offset ``(dx, dy, dz)`` [m] from a predicted bogey position with 1-sigma
+    spreads ``(sigma_h, sigma_z)`` [m] (without the gain w_P)."""
+    if not shaped:
         return proximity_penalty(cost, dx, dy, dz)
     radius = cost.proximity_radius
     if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
@@ -244,7 +256,7 @@ def building_offset(building, x, y, z):
 
 
 @inline_kernel
-def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
+def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped):
     """Tracking, S(x) and proximity terms at state ``X[k]`` with weights ``q``."""
     p0, p1, p2 = cost.position_index
     v0, v1, v2 = cost.velocity_index
@@ -275,7 +287,7 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
                 sigma_h = obstacles[l, k, 3] if spread else 0.0
                 sigma_z = obstacles[l, k, 4] if spread else 0.0
                 value += cost.proximity_gain * proximity_term(
-                    cost, sigma_h, sigma_z, X[k, p0] - obstacles[l, k, 0],
+                    cost, shaped, sigma_h, sigma_z, X[k, p0] - obstacles[l, k, 0],
                     X[k, p1] - obstacles[l, k, 1], X[k, p2] - obstacles[l, k, 2])
     for o in range(cost.buildings.shape[0]):
         dx, dy, dz = building_offset(cost.buildings[o], X[k, p0], X[k, p1], X[k, p2])
@@ -284,7 +296,7 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k):
 
 
 @inline_kernel
-def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
+def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped):
     """Write the gradient of :func:`_state_terms` with respect to ``X[k]`` into ``lx``."""
     p0, p1, p2 = cost.position_index
     v0, v1, v2 = cost.velocity_index
@@ -338,7 +350,7 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
             dz = X[k, p2] - obstacles[l, k, 2]
             if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
                 continue
-            if cost.volume_extent[0] > 0.0:
+            if shaped:
                 sigma_h = obstacles[l, k, 3] if spread else 0.0
                 sigma_z = obstacles[l, k, 4] if spread else 0.0
                 _, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
@@ -354,9 +366,10 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx):
 
 
 @inline_kernel
-def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k):
-    """``L_k`` of eq. (5) at horizon step ``k`` (``q``, ``r`` from :func:`weight_arrays`)."""
-    value = _state_terms(cost, q, X, x_ref, obstacles, valid, k)
+def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped):
+    """``L_k`` of eq. (5) at horizon step ``k`` (``q``, ``r`` from :func:`weight_arrays`;
+    ``shaped`` from :func:`is_shaped`)."""
+    value = _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped)
     effort = 0.0
     for j in range(U.shape[1]):
         e = U[k, j] - u_ref[k, j]
@@ -365,23 +378,23 @@ def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k):
 
 
 @inline_kernel
-def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu):
+def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped):
     """Write ``dL_k/dx`` into ``lx`` (n,) and ``dL_k/du`` into ``lu`` (m,)."""
-    _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx)
+    _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped)
     for j in range(U.shape[1]):
         lu[j] = r[j] * (U[k, j] - u_ref[k, j])
 
 
 @inline_kernel
-def terminal_cost(cost, qf, X, x_ref, obstacles, valid, k):
+def terminal_cost(cost, qf, X, x_ref, obstacles, valid, k, shaped):
     """``F(x_N)`` at the last horizon step ``k = N``."""
-    return _state_terms(cost, qf, X, x_ref, obstacles, valid, k)
+    return _state_terms(cost, qf, X, x_ref, obstacles, valid, k, shaped)
 
 
 @inline_kernel
-def terminal_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx):
+def terminal_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped):
     """Write ``dF/dx_N`` into ``lx`` (n,)."""
-    _state_terms_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx)
+    _state_terms_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped)
 
 
 @kernel
@@ -391,8 +404,9 @@ def _stage_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu):
     U = u.reshape((1, u.shape[0]))
     XR = x_ref.reshape((1, x_ref.shape[0]))
     UR = u_ref.reshape((1, u_ref.shape[0]))
-    stage_gradient(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lx, lu)
-    return stage_cost(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0)
+    shaped = is_shaped(cost)
+    stage_gradient(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lx, lu, shaped)
+    return stage_cost(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, shaped)
 
 
 @kernel
@@ -400,8 +414,9 @@ def _terminal_py(cost, x, x_ref, obstacles, valid, k, lx):
     _, _, qf = weight_arrays(cost)
     X = x.reshape((1, x.shape[0]))
     XR = x_ref.reshape((1, x_ref.shape[0]))
-    terminal_gradient(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lx)
-    return terminal_cost(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0)
+    shaped = is_shaped(cost)
+    terminal_gradient(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lx, shaped)
+    return terminal_cost(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, shaped)
 
 
 def evaluate_stage(cost: CostParams, x, u, x_ref, u_ref, obstacles, valid, k: int):

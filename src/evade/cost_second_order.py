@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._jit import inline_kernel, kernel
-from .cost import CostParams, building_offset, weight_arrays
+from .cost import CostParams, building_offset, is_shaped, weight_arrays
 
 
 class HessianTerms(NamedTuple):
@@ -314,8 +314,9 @@ def building_hessian(terms, building, x, y, z, lxx):
 
 
 @inline_kernel
-def add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, lxx):
-    """Add into ``lxx`` (n, n) the Hessian of every state term at ``X[k]`` (weights ``q``).
+def add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, lxx, shaped):
+    """Add into ``lxx`` (n, n) the Hessian of every state term at ``X[k]`` (weights ``q``;
+    ``shaped`` from :func:`evade.cost.is_shaped`, a literal in the horizon loops).
 
     ``terms`` from :func:`hessian_terms`; ``hills`` (K, 4) and ``buildings``
     (M, 7) are the arrays of the cost record.
@@ -327,7 +328,6 @@ def add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, 
     vertical_hinge_hessian(terms, X[k, v2], lxx)
     floor_hinge_hessian(terms, hills, X[k, p0], X[k, p1], X[k, p2], lxx)
     if terms.proximity_gain != 0.0:
-        shaped = terms.volume_extent[0] > 0.0
         spreads = obstacles.shape[2] >= 5
         for l in range(obstacles.shape[0]):
             if not valid[l]:
@@ -347,12 +347,12 @@ def add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, 
 
 @inline_kernel
 def add_stage_hessian(terms, hills, buildings, q, r, X, U, obstacles, valid, k, hxx, huu,
-                      hux):
+                      hux, shaped):
     """Add the Hessians of ``L_k`` into ``hxx`` (n, n), ``huu`` (m, m) and ``hux`` (m, n).
 
     ``hux`` is untouched: no term of eq. (5) couples the state and the input.
     """
-    add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, hxx)
+    add_state_terms_hessian(terms, hills, buildings, q, X, obstacles, valid, k, hxx, shaped)
     for j in range(U.shape[1]):
         huu[j, j] += r[j]
 
@@ -365,21 +365,21 @@ def _zero(a):
 
 
 @inline_kernel
-def stage_hessian(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lxx, luu, lux):
+def stage_hessian(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lxx, luu, lux, shaped):
     """Write the Hessians of ``L_k``: ``lxx`` (n, n), ``luu`` (m, m), ``lux`` (m, n)."""
     _zero(lxx)
     _zero(luu)
     _zero(lux)
     add_stage_hessian(hessian_terms(cost), cost.hills, cost.buildings, q, r, X, U, obstacles,
-                      valid, k, lxx, luu, lux)
+                      valid, k, lxx, luu, lux, shaped)
 
 
 @inline_kernel
-def terminal_hessian(cost, qf, X, x_ref, obstacles, valid, k, lxx):
+def terminal_hessian(cost, qf, X, x_ref, obstacles, valid, k, lxx, shaped):
     """Write the Hessian of ``F(x_N)`` (n, n) into ``lxx``."""
     _zero(lxx)
     add_state_terms_hessian(hessian_terms(cost), cost.hills, cost.buildings, qf, X, obstacles,
-                            valid, k, lxx)
+                            valid, k, lxx, shaped)
 
 
 @kernel
@@ -389,7 +389,8 @@ def _stage_hessian_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lxx, luu, l
     U = u.reshape((1, u.shape[0]))
     XR = x_ref.reshape((1, x_ref.shape[0]))
     UR = u_ref.reshape((1, u_ref.shape[0]))
-    stage_hessian(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lxx, luu, lux)
+    stage_hessian(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lxx, luu, lux,
+                  is_shaped(cost))
 
 
 @kernel
@@ -397,7 +398,7 @@ def _terminal_hessian_py(cost, x, x_ref, obstacles, valid, k, lxx):
     _, _, qf = weight_arrays(cost)
     X = x.reshape((1, x.shape[0]))
     XR = x_ref.reshape((1, x_ref.shape[0]))
-    terminal_hessian(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lxx)
+    terminal_hessian(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lxx, is_shaped(cost))
 
 
 def evaluate_stage_hessian(cost: CostParams, x, u, x_ref, u_ref, obstacles, valid, k: int):

@@ -107,7 +107,14 @@ import numpy as np
 
 from .._jit import inline_kernel, kernel
 from ..clock import monotonic_ns
-from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient, weight_arrays
+from ..cost import (
+    is_shaped,
+    stage_cost,
+    stage_gradient,
+    terminal_cost,
+    terminal_gradient,
+    weight_arrays,
+)
 from ..cost_second_order import add_stage_hessian, hessian_terms, terminal_hessian
 from ..vehicles.base import model_expansion, model_project, model_step, model_tangent
 from .kernels import (
@@ -539,23 +546,9 @@ def _gains_and_value(k, constrained, Qx, Qu, Qxx, Qux, H, P, L, d, K, kff, Vx, V
     return dv1, dv2
 
 
-@kernel
-def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
-    """The backward pass: gains ``work.feedforward`` (N, m), ``work.feedback`` (N, m, n).
-
-    ``mu`` is the global regularisation (scaled inputs). Returns ``(finite, dV1,
-    dV2, shifted_steps, qp_iterations)``: the model of the change of V for a
-    step ``alpha`` is ``alpha dV1 + alpha^2 dV2`` (negative: a decrease),
-    ``shifted_steps`` how many steps needed a local shift, ``qp_iterations``
-    the projected Newton iterations of the QPs that left the fast path.
-
-    The value function is updated with the regularised ``H`` plus the
-    constraint curvature ``C``: it is then the exact cost-to-go of the
-    proximal linear-quadratic subproblem whose solution the gains are, and
-    ``V_xx = Q_xx + K^T (H + C) K + K^T Q_ux + Q_ux^T K`` reduces to
-    ``Q_xx + Q_ux^T K = Q_xx - Q_ux^T P M^-1 P Q_ux`` (``M P = P M``), which
-    is what is computed.
-    """
+@inline_kernel
+def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, shaped):
+    """:func:`ddp_backward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
     m = U.shape[1]
     n = X.shape[1]
@@ -597,17 +590,17 @@ def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
     qp_step = work.qp_step
     qp_w = work.qp_w
     qp_z = work.qp_z
-    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, Vx)
-    terminal_hessian(cost, qf, X, x_ref, obstacles, valid, N, Vxx)
+    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, Vx, shaped)
+    terminal_hessian(cost, qf, X, x_ref, obstacles, valid, N, Vxx, shaped)
     dv1 = 0.0
     dv2 = 0.0
     qp_total = 0
     shifted_steps = 0
     for k in range(N - 1, -1, -1):
-        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu)
+        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped)
         model_expansion(model, X[k], U[k], Vx, Vxx, gx, gu, Qxx, Quu, Qux, A, B, W)
         add_stage_hessian(terms, hills, buildings, q, r, X, U, obstacles, valid, k, Qxx, Quu,
-                          Qux)
+                          Qux, shaped)
         for i in range(n):
             Qx[i] = lx[i] + gx[i]
         for j in range(m):
@@ -634,10 +627,43 @@ def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
     return finite, dv1, dv2, shifted_steps, qp_total
 
 
+# one kernel per penalty form, each inlining its pass once (module :mod:`evade.cost`)
 @kernel
-def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
-    """Roll out the policy ``u = proj(ubar + alpha k + K dx)`` into ``work.X_trial`` /
-    ``work.U_trial``; return its cost V."""
+def _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
+    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, True)
+
+
+@kernel
+def _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
+    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, False)
+
+
+@kernel
+def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
+    """The backward pass: gains ``work.feedforward`` (N, m), ``work.feedback`` (N, m, n).
+
+    ``mu`` is the global regularisation (scaled inputs). Returns ``(finite, dV1,
+    dV2, shifted_steps, qp_iterations)``: the model of the change of V for a
+    step ``alpha`` is ``alpha dV1 + alpha^2 dV2`` (negative: a decrease),
+    ``shifted_steps`` how many steps needed a local shift, ``qp_iterations``
+    the projected Newton iterations of the QPs that left the fast path.
+
+    The value function is updated with the regularised ``H`` plus the
+    constraint curvature ``C``: it is then the exact cost-to-go of the
+    proximal linear-quadratic subproblem whose solution the gains are, and
+    ``V_xx = Q_xx + K^T (H + C) K + K^T Q_ux + Q_ux^T K`` reduces to
+    ``Q_xx + Q_ux^T K = Q_xx - Q_ux^T P M^-1 P Q_ux`` (``M P = P M``), which
+    is what is computed.
+    """
+    if is_shaped(cost):
+        return _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work)
+    return _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work)
+
+
+@inline_kernel
+def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
+                  shaped):
+    """:func:`ddp_forward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
     m = U.shape[1]
     n = X.shape[1]
@@ -658,10 +684,32 @@ def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, wo
                 acc += K[k, j, i] * dx[i]
             Un[k, j] = acc
         model_project(model, Un[k])
-        value += stage_cost(cost, q, r, Xn, Un, x_ref, u_ref, obstacles, valid, k)
+        value += stage_cost(cost, q, r, Xn, Un, x_ref, u_ref, obstacles, valid, k, shaped)
         model_step(model, Xn[k], Un[k], Xn[k + 1])
-    value += terminal_cost(cost, qf, Xn, x_ref, obstacles, valid, N)
+    value += terminal_cost(cost, qf, Xn, x_ref, obstacles, valid, N, shaped)
     return value
+
+
+@kernel
+def _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+    return _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
+                         True)
+
+
+@kernel
+def _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+    return _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
+                         False)
+
+
+@kernel
+def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+    """Roll out the policy ``u = proj(ubar + alpha k + K dx)`` into ``work.X_trial`` /
+    ``work.U_trial``; return its cost V."""
+    if is_shaped(cost):
+        return _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid,
+                               work)
+    return _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work)
 
 
 @kernel

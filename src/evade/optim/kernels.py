@@ -36,7 +36,14 @@ import numpy as np
 
 from .._jit import inline_kernel, kernel
 from ..clock import monotonic_ns
-from ..cost import stage_cost, stage_gradient, terminal_cost, terminal_gradient, weight_arrays
+from ..cost import (
+    is_shaped,
+    stage_cost,
+    stage_gradient,
+    terminal_cost,
+    terminal_gradient,
+    weight_arrays,
+)
 from ..vehicles.base import model_project, model_step, model_vjp
 
 STATUS_CONVERGED = 0
@@ -113,19 +120,39 @@ def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) -> W
 
 
 @inline_kernel
-def _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
-    """:func:`rollout_cost`, stopping with ``inf`` once the running sum exceeds ``bound``."""
+def _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, shaped):
+    """:func:`rollout_cost`, stopping with ``inf`` once the running sum exceeds ``bound``
+    (``shaped``: a literal, :func:`evade.cost.is_shaped`)."""
     N = U.shape[0]
     q, r, qf = weight_arrays(cost)
     X[0, :] = x0
     value = 0.0
     for k in range(N):
-        value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k)
+        value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped)
         if value > bound:
             return np.inf
         model_step(model, X[k], U[k], X[k + 1])
-    value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N)
+    value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N, shaped)
     return np.inf if value > bound else value
+
+
+# one kernel per penalty form, each inlining its pass once (module :mod:`evade.cost`)
+@kernel
+def _rollout_shaped(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
+    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, True)
+
+
+@kernel
+def _rollout_g_form(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
+    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, False)
+
+
+@kernel
+def _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
+    """:func:`_rollout_pass` compiled once per penalty form (:mod:`evade.cost`)."""
+    if is_shaped(cost):
+        return _rollout_shaped(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound)
+    return _rollout_g_form(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound)
 
 
 @kernel
@@ -152,25 +179,51 @@ def costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, gr
                           gradient)
 
 
-@kernel
-def costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next,
-                          A, B, lx, lu, u_tmp, gradient):
-    """:func:`costate_gradient` with its scratch arrays passed one by one: the solvers'
-    iterations call this form, since numba counts a reference to every array of a
-    workspace record on each call that receives the record."""
+@inline_kernel
+def _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
+                  lu, u_tmp, gradient, shaped):
+    """:func:`costate_gradient_into` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
     n = X.shape[1]
     m = U.shape[1]
     q, r, qf = weight_arrays(cost)
-    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next)
+    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next, shaped)
     for k in range(N - 1, -1, -1):
-        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu)
+        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped)
         # lam = A^T lam_next + dL/dx,  dV/du_k = B^T lam_next + dL/du
         model_vjp(model, X[k], U[k], lam_next, lam, u_tmp, A, B)
         for j in range(m):
             gradient[k, j] = lu[j] + u_tmp[j]
         for c in range(n):
             lam_next[c] = lam[c] + lx[c]
+
+
+@kernel
+def _costate_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
+                    lx, lu, u_tmp, gradient):
+    _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
+                  lu, u_tmp, gradient, True)
+
+
+@kernel
+def _costate_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
+                    lx, lu, u_tmp, gradient):
+    _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
+                  lu, u_tmp, gradient, False)
+
+
+@kernel
+def costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next,
+                          A, B, lx, lu, u_tmp, gradient):
+    """:func:`costate_gradient` with its scratch arrays passed one by one: the solvers'
+    iterations call this form, since numba counts a reference to every array of a
+    workspace record on each call that receives the record."""
+    if is_shaped(cost):
+        _costate_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
+                        lx, lu, u_tmp, gradient)
+    else:
+        _costate_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
+                        lx, lu, u_tmp, gradient)
 
 
 @kernel
