@@ -298,11 +298,10 @@ def test_ddp_and_gradient_agree_on_a_box_constrained_user_model():
 
 @kernel
 def _qp(params, u_bar, Qu, H, work, warm):
-    shift, constrained, _ = input_qp(params, u_bar, Qu, H, work.P, work.C, work.M, work.HP,
-                                     work.L, work.input_scale, work.delta, work.qp_u,
-                                     work.qp_g, work.qp_s, work.qp_trial, work.qp_step,
-                                     work.qp_w, work.qp_z, warm)
-    return shift, constrained
+    """``(shift, constrained, iterations)`` of :func:`input_qp`."""
+    return input_qp(params, u_bar, Qu, H, work.P, work.C, work.M, work.HP, work.L,
+                    work.input_scale, work.delta, work.qp_u, work.qp_g, work.qp_s,
+                    work.qp_trial, work.qp_step, work.qp_w, work.qp_z, warm)
 
 
 def brute_force_qp(u_bar, Qu, H, samples=200000, seed=0):
@@ -328,7 +327,7 @@ def test_input_qp_solves_the_disk_and_box_constrained_problem(seed):
     H = A @ A.T + np.diag(0.2 / SCALE**2)
     u_bar = MODEL.project(rng.uniform(-1, 1, 4) * np.array([A_MAX, A_MAX, 2.0, 1.0]))
     Qu = rng.normal(size=4) * 3.0 / SCALE  # strong enough to push onto the bounds
-    shift, _ = _qp(MODEL.params, u_bar, Qu, H.copy(), work, np.zeros(4))
+    shift, _, _ = _qp(MODEL.params, u_bar, Qu, H.copy(), work, np.zeros(4))
     assert shift == 0.0
     d = work.delta.copy()
     u = u_bar + d
@@ -338,6 +337,31 @@ def test_input_qp_solves_the_disk_and_box_constrained_problem(seed):
     # first-order optimality: the projected gradient of the QP vanishes at the solution
     g = Qu + H @ d
     assert np.max(np.abs(MODEL.project(u - SCALE**2 * g) - u) / SCALE) < 1e-6
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_input_qp_stops_at_a_solution_known_up_to_rounding(seed):
+    """On the rim with the gradient pushing outward, the QP's solution is d = 0 up to
+    rounding, as at every saturated step of a converged plan. Its line search once
+    halved rounding-sized Newton steps 25-30 times, 20 iterations over (about a third
+    of these cases reached the iteration cap); it must stop within a few iterations."""
+    rng = np.random.default_rng(seed)
+    work = make_ddp_workspace(9, 4, 1, SCALE)
+    A = rng.normal(size=(4, 4)) / SCALE
+    H = A @ A.T + np.diag(0.2 / SCALE**2)
+    angle = rng.uniform(-np.pi, np.pi)
+    normal = np.array([np.cos(angle), np.sin(angle)])
+    u_bar = np.array([A_MAX * normal[0], A_MAX * normal[1], 0.3, 0.1])
+    Qu = np.zeros(4)
+    Qu[:2] = -rng.uniform(0.5, 5.0) * normal / SCALE[:2]
+    Qu += rng.normal(size=4) * 1e-12
+    warm = rng.normal(size=4) * 1e-10
+    shift, constrained, iterations = _qp(MODEL.params, u_bar, Qu, H.copy(), work, warm)
+    assert shift == 0.0 and constrained
+    assert iterations <= 8
+    np.testing.assert_allclose(work.delta / SCALE, 0.0, atol=1e-9)
+    u = u_bar + work.delta
+    np.testing.assert_allclose(MODEL.project(u), u, atol=1e-12)
 
 
 # --- the solver -----------------------------------------------------------------

@@ -136,6 +136,8 @@ from .kernels import (
 QP_ITERATIONS = 20  # projected Newton iterations of the per-step input QP
 QP_TOLERANCE = 1e-6  # its stop: Newton step below this fraction of the step found (scaled)
 QP_SMALL_STEP = 1e-3  # or a full Newton step below this fraction, taken without re-checking
+QP_STEP_CUT = 1e-12  # its line search gives up below this trial step (scaled inputs, which
+#   are O(1)): rounding, where it otherwise halved the step 25-30 times, 20 times over
 LINE_SEARCH_STEPS = 10  # alpha = 1, 1/2, ..., 1/512
 ROUNDING = 1e3 * np.finfo(np.float64).eps  # relative size of V's rounding (end game)
 REGULARISATION_MIN = 1e-3  # smallest non-zero mu (scaled inputs, where H is O(1))
@@ -440,6 +442,8 @@ def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step
         bent = 0.0
         new_value = value
         for _attempt in range(30):
+            if alpha * size <= QP_STEP_CUT:
+                break  # the trial step is rounding: no decrease left to find
             for j in range(m):
                 trial[j] = u[j] + alpha * s[j]
             model_project(model, trial)
@@ -460,9 +464,13 @@ def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step
         if not accepted:
             break
         value = new_value
+        moved = False
         for j in range(m):
+            moved = moved or d[j] != step[j]
             d[j] = step[j]
             u[j] = trial[j]
+        if not moved:
+            break  # the accepted step left the iterate where it was: so would the next
         if exact and not constrained:
             # the unconstrained Newton point is admissible: the QP's solution, and
             # P = I, C = 0 and the factor of H still hold there
