@@ -4,16 +4,16 @@ The campaign's oracle (``oracle_*`` columns) judges an encounter from the *unequ
 flight: the best escape a perfectly informed host could fly from the first detection.
 With several intruders that host flies its own escapes (``sequential_escape_oracle``),
 so by the time the next intruder appears it may be far from where the planner was.
-This script re-flies every equipped volume loss the oracle called avoidable and asks
-two further questions:
+This script re-flies every equipped sNMAC (``within_snmac_on``) the oracle called
+avoidable and asks two further questions:
 
 1. **From the flown state.** For each intruder that entered the volume in the equipped
    flight (at the recorded samples), the single-intruder oracle (``escape_oracle``,
    perfect knowledge of that intruder, the closed loop's reaction delay) started from
    the equipped flight's own planning state in the period it first came within sensor
-   range. A loss that no
-   escape clears from there was decided before the planner could see that intruder; for
-   those, the flight's own margin is compared with the best one from its state.
+   range. A loss for which the search finds no escape from there was, by this lower
+   bound, decided before the planner could see that intruder; for those, the flight's own
+   margin is compared with the search's best one from the same state.
 2. **Rule by rule** (several intruders). The sequential oracle reports the best of its
    rules (``SUFFICIENCY``); here each rule is flown alone.
 
@@ -108,7 +108,8 @@ def main(argv):
             print(f"{int(row.seed)} ({kind}): margin from the flown state {line}")
     print(f"{len(losses)} avoidable volume losses in {folder}")
     for kind, (clear, lost, unjudged) in counts.items():
-        print(f"  {kind}: escapable from the flown state {clear}, not {lost}"
+        print(f"  {kind}: the search clears the volume from the flown state {clear}, "
+              f"finds no escape {lost}"
               + (f", entered between samples only {unjudged}" if unjudged else ""))
     if shares:
         print(f"  where not: flown margin / best margin from the flown state, median "
