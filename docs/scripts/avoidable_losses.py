@@ -8,12 +8,13 @@ This script re-flies every equipped sNMAC (``within_snmac_on``) the oracle calle
 avoidable and asks two further questions:
 
 1. **From the flown state.** For each intruder that entered the volume in the equipped
-   flight (at the recorded samples), the single-intruder oracle (``escape_oracle``,
+   flight (in continuous time), the single-intruder oracle (``escape_oracle``,
    perfect knowledge of that intruder, the closed loop's reaction delay) started from
    the equipped flight's own planning state in the period it first came within sensor
    range. A loss for which the search finds no escape from there was, by this lower
    bound, decided before the planner could see that intruder; for those, the flight's own
-   margin is compared with the search's best one from the same state.
+   margin (at the recorded samples) is compared with the search's best one from the same
+   state.
 2. **Rule by rule** (several intruders). The sequential oracle reports the best of its
    rules (``SUFFICIENCY``); here each rule is flown alone.
 
@@ -32,11 +33,13 @@ from evade.campaign.store import read_parquet, results_file
 from evade.sensing import sensor_profile
 from evade.sim import simulate
 from evade.sim.oracle import SUFFICIENCY, escape_oracle, sequential_escape_oracle
+from evade.sim.separation import cylinder_entry
 from evade.vehicles.presets import vehicle_profile
 
 
 def _margin(host, intruder, radius, half_height):
-    """The cylinder margin ``max(rho / R, |dz| / H)`` at each sample (< 1: inside)."""
+    """The cylinder margin ``max(rho / R, |dz| / H)`` at each sample (< 1: inside; the
+    entry itself is tested in continuous time, :func:`cylinder_entry`)."""
     offset = intruder - host
     return np.maximum(np.hypot(offset[:, 0], offset[:, 1]) / radius,
                       np.abs(offset[:, 2]) / half_height)
@@ -69,9 +72,10 @@ def main(argv):
         margins = []
         for j in range(flown.bogey_position.shape[1]):
             intruder = flown.bogey_position[:, j]
-            achieved = _margin(flown.host_position, intruder, radius, half_height).min()
-            if achieved >= 1.0:
+            if not cylinder_entry(flown.time, flown.host_position, intruder[:, None],
+                                  radius, half_height)[0]:
                 continue
+            achieved = _margin(flown.host_position, intruder, radius, half_height).min()
             seen = np.flatnonzero(np.linalg.norm(intruder - flown.host_position, axis=1)
                                   <= sensor_range)
             k = int(seen[0])
@@ -80,7 +84,7 @@ def main(argv):
             margins.append((j, float(flown.time[k]), result.best_volume_margin, achieved))
         kind = "one intruder" if row.n_bogeys == 1 else "several intruders"
         if not margins:
-            counts[kind][2] += 1  # entered between samples only: not judged here
+            counts[kind][2] += 1  # no single intruder's entry found: not judged here
         elif all(m >= 1.0 for _, _, m, _ in margins):
             counts[kind][0] += 1
         else:
@@ -110,7 +114,7 @@ def main(argv):
     for kind, (clear, lost, unjudged) in counts.items():
         print(f"  {kind}: the search clears the volume from the flown state {clear}, "
               f"finds no escape {lost}"
-              + (f", entered between samples only {unjudged}" if unjudged else ""))
+              + (f", not judged {unjudged}" if unjudged else ""))
     if shares:
         print(f"  where not: flown margin / best margin from the flown state, median "
               f"{np.median(shares):.3f} (min {np.min(shares):.3f}, {len(shares)} intruders)")
