@@ -131,3 +131,23 @@ def test_aggregate_by_value_and_by_bins():
     assert list(binned["bin_mid"]) == [5.0, 25.0]
     with pytest.raises(Exception, match="no column"):
         aggregate_by(table, "no_such_column")
+
+
+def test_by_sensor_profile_splits_a_mixed_campaign_and_only_then():
+    laser = _table(both=30, only_on=5, only_off=65, none=100, seed=1, sensor_profile="laser")
+    vision = _table(both=2, only_on=1, only_off=97, none=100, seed=2, sensor_profile="vision")
+    vision["seed"] += 10_000
+    mixed = pd.concat([laser, vision], ignore_index=True)
+    agg = aggregate(mixed)
+    split = agg["by_sensor_profile"]
+    assert sorted(split) == ["laser", "vision"]
+    assert split["laser"]["n"] == 200 and split["vision"]["n"] == 200
+    assert split["laser"]["risk_ratio"] == pytest.approx(35 / 95)
+    assert split["vision"]["risk_ratio"] == pytest.approx(3 / 99)
+    assert agg["risk_ratio"] == pytest.approx(38 / 194)  # the pooled one, between them
+    for name, part in (("laser", laser), ("vision", vision)):
+        alone = aggregate(part)
+        assert split[name]["risk_ratio_ci"] == alone["risk_ratio_ci"]
+        assert split[name]["deviation_median_m"] == alone["deviation_median_m"]
+        assert split[name]["rejoin_rate"] == alone["rejoin_rate"]
+        assert "by_sensor_profile" not in alone  # one sensor: nothing to split

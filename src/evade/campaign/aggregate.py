@@ -16,7 +16,12 @@ used):
 * ``by_motion_kind``: when the rows fly more than one motion kind (a
   ``manoeuvring`` campaign: ``straight``, ``turn``, ``climb``, ``turn+climb``,
   ``mixed``), the main aggregates (:data:`MOTION_SUMMARY_KEYS`) per kind
-  (:func:`motion_kinds`).
+  (:func:`motion_kinds`);
+* ``by_sensor_profile``: when the rows fly more than one sensor profile (the
+  ``harsh`` distribution samples the laser or the vision sensor per encounter), the
+  main aggregates and issue 6's target figures (:data:`SENSOR_SUMMARY_KEYS`) per
+  profile, from the ``sensor_profile`` column: a sensor's range sets the warning
+  time, so a mixed campaign's overall ratio hides what each sensor allows.
 
 Bootstrap 95 % intervals resample the encounters with replacement
 (``n_bootstrap`` = 2000 resamples, fixed seed 0, so the interval is
@@ -218,6 +223,14 @@ def aggregate(table, *, wall_s: float | None = None, n_bootstrap: int = N_BOOTST
                                                  seed=seed, confidence=confidence,
                                                  equipped=on_, unequipped=off_))
             for kind in sorted(kinds.unique())}
+    if "sensor_profile" in frame.columns and frame["sensor_profile"].nunique() > 1:
+        sensors = frame["sensor_profile"]
+        out["by_sensor_profile"] = {
+            str(name): _sensor_summary(aggregate(frame[sensors == name],
+                                                 n_bootstrap=n_bootstrap, seed=seed,
+                                                 confidence=confidence, equipped=on_,
+                                                 unequipped=off_))
+            for name in sorted(sensors.dropna().unique())}
     return out
 
 
@@ -231,6 +244,17 @@ MOTION_SUMMARY_KEYS = (
 
 def _motion_summary(agg: dict) -> dict:
     return {key: agg.get(key) for key in MOTION_SUMMARY_KEYS}
+
+
+SENSOR_SUMMARY_KEYS = MOTION_SUMMARY_KEYS + (
+    "collision_rate", "induced_collisions", "avoidable_collisions", "unavoidable_collisions",
+    "avoidable_volume_losses", "unavoidable_volume_losses", "efficiency_median",
+    "deviation_median_m", "rejoin_rate")
+"""The aggregates given per sensor profile (``by_sensor_profile``)."""
+
+
+def _sensor_summary(agg: dict) -> dict:
+    return {key: agg.get(key) for key in SENSOR_SUMMARY_KEYS}
 
 
 def motion_kinds(frame):
