@@ -28,9 +28,9 @@ import sys
 
 import numpy as np
 
+from evade.campaign.daa_metrics import sensor_reach
 from evade.campaign.runner import scenario_for_encounter
 from evade.campaign.store import read_parquet, results_file
-from evade.sensing import sensor_profile
 from evade.sim import simulate
 from evade.sim.oracle import SUFFICIENCY, escape_oracle, sequential_escape_oracle
 from evade.sim.separation import cylinder_entry
@@ -61,11 +61,7 @@ def main(argv):
     for _, row in losses.iterrows():
         scenario = scenario_for_encounter(folder, int(row.seed))
         flown = simulate(scenario)
-        sensor = sensor_profile(scenario.sensor.profile)
-        sensor_range = (scenario.sensor.max_range if scenario.sensor.max_range is not None
-                        else sensor.max_range)
-        delay = (scenario.sensor.latency_s if scenario.sensor.latency_s is not None
-                 else sensor.latency)
+        sensor_range, delay = sensor_reach(scenario)
         model = vehicle_profile(scenario.host.vehicle).planning_model(dt=scenario.planner.dt)
         common = dict(volume=(radius, half_height), collision_radius=scenario.collision_radius,
                       reaction_delay_s=delay)

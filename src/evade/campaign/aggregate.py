@@ -216,21 +216,18 @@ def aggregate(table, *, wall_s: float | None = None, n_bootstrap: int = N_BOOTST
     else:
         out.setdefault("encounter_steps_per_s", None)
         out.setdefault("total_steps_per_s", None)
+    def split_by(labels, keys) -> dict:
+        """The aggregates ``keys`` of each label's rows (labels: a Series over ``frame``)."""
+        return {str(label): _summary(aggregate(frame[labels == label], n_bootstrap=n_bootstrap,
+                                               seed=seed, confidence=confidence,
+                                               equipped=on_, unequipped=off_), keys)
+                for label in sorted(labels.dropna().unique())}
+
     kinds = motion_kinds(frame)
     if kinds is not None and kinds.nunique() > 1:  # additive: only when traffic manoeuvres
-        out["by_motion_kind"] = {
-            str(kind): _motion_summary(aggregate(frame[kinds == kind], n_bootstrap=n_bootstrap,
-                                                 seed=seed, confidence=confidence,
-                                                 equipped=on_, unequipped=off_))
-            for kind in sorted(kinds.unique())}
+        out["by_motion_kind"] = split_by(kinds, MOTION_SUMMARY_KEYS)
     if "sensor_profile" in frame.columns and frame["sensor_profile"].nunique() > 1:
-        sensors = frame["sensor_profile"]
-        out["by_sensor_profile"] = {
-            str(name): _sensor_summary(aggregate(frame[sensors == name],
-                                                 n_bootstrap=n_bootstrap, seed=seed,
-                                                 confidence=confidence, equipped=on_,
-                                                 unequipped=off_))
-            for name in sorted(sensors.dropna().unique())}
+        out["by_sensor_profile"] = split_by(frame["sensor_profile"], SENSOR_SUMMARY_KEYS)
     return out
 
 
@@ -242,10 +239,6 @@ MOTION_SUMMARY_KEYS = (
 """The aggregates given per motion kind (``by_motion_kind``)."""
 
 
-def _motion_summary(agg: dict) -> dict:
-    return {key: agg.get(key) for key in MOTION_SUMMARY_KEYS}
-
-
 SENSOR_SUMMARY_KEYS = MOTION_SUMMARY_KEYS + (
     "collision_rate", "induced_collisions", "avoidable_collisions", "unavoidable_collisions",
     "avoidable_volume_losses", "unavoidable_volume_losses", "efficiency_median",
@@ -253,8 +246,8 @@ SENSOR_SUMMARY_KEYS = MOTION_SUMMARY_KEYS + (
 """The aggregates given per sensor profile (``by_sensor_profile``)."""
 
 
-def _sensor_summary(agg: dict) -> dict:
-    return {key: agg.get(key) for key in SENSOR_SUMMARY_KEYS}
+def _summary(agg: dict, keys) -> dict:
+    return {key: agg.get(key) for key in keys}
 
 
 def motion_kinds(frame):

@@ -191,6 +191,17 @@ ORACLE_METRICS = {
 }
 """Columns of :func:`oracle_metrics` (one set per encounter: the oracle needs no strategy)."""
 
+def sensor_reach(scenario) -> tuple[float, float]:
+    """The scenario's sensor range [m] and report latency [s]: its own settings, else
+    its sensor profile's."""
+    from ..sensing import sensor_profile
+
+    sensor = scenario.sensor
+    profile = sensor_profile(sensor.profile)
+    return (sensor.max_range if sensor.max_range is not None else profile.max_range,
+            sensor.latency_s if sensor.latency_s is not None else profile.latency)
+
+
 def oracle_metrics(unequipped, volume, *, reaction_delay_s: float | None = None) -> dict:
     """The escape oracle of one encounter (:mod:`evade.sim.oracle`).
 
@@ -218,10 +229,7 @@ def oracle_metrics(unequipped, volume, *, reaction_delay_s: float | None = None)
     vehicle = vehicle_profile(scenario.host.vehicle)
     if intruders.shape[1] < 1 or scenario.hosts or vehicle.kind != "rotorcraft":
         return out  # the oracle's escape search is written for a single rotorcraft
-    from ..sensing import sensor_profile
-
-    sensor_range = (scenario.sensor.max_range if scenario.sensor.max_range is not None
-                    else sensor_profile(scenario.sensor.profile).max_range)
+    sensor_range, latency = sensor_reach(scenario)
     if not np.all(np.isfinite(intruders)):
         return out
     distance = np.linalg.norm(intruders - unequipped.host_position[:, None], axis=2).min(axis=1)
@@ -232,8 +240,7 @@ def oracle_metrics(unequipped, volume, *, reaction_delay_s: float | None = None)
     volume = protected_volume(volume)
     model = vehicle.planning_model(dt=scenario.planner.dt)
     if reaction_delay_s is None:
-        reaction_delay_s = (scenario.sensor.latency_s if scenario.sensor.latency_s is not None
-                            else sensor_profile(scenario.sensor.profile).latency)
+        reaction_delay_s = latency
     common = dict(volume=(volume.horizontal_m, volume.vertical_m),
                   collision_radius=scenario.collision_radius, reaction_delay_s=reaction_delay_s)
     if intruders.shape[1] == 1:
