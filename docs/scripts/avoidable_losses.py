@@ -17,6 +17,9 @@ avoidable and asks two further questions:
    state.
 2. **Rule by rule** (several intruders). The sequential oracle reports the best of its
    rules (``SUFFICIENCY``); here each rule is flown alone.
+3. **With a perfect sensor.** The equipped flight flown again with the sensor's noise at
+   0 and its detection probability at 1 (the same encounter otherwise), judged in
+   continuous time: a loss that stays is not the sensing's doing.
 
     PYTHONPATH=src python docs/scripts/avoidable_losses.py results/campaign [--list]
 
@@ -55,6 +58,7 @@ def main(argv):
         "seed", "n_bogeys", "within_snmac_on", "oracle_escapes_volume"]).to_pandas()
     losses = table[table.within_snmac_on & (table.oracle_escapes_volume == True)]  # noqa: E712
     counts = {"one intruder": [0, 0, 0], "several intruders": [0, 0, 0]}
+    perfect = {"one intruder": [0, 0], "several intruders": [0, 0]}  # [losses, still lost]
     rules = np.zeros(len(SUFFICIENCY), dtype=int)
     several = 0
     shares = []
@@ -79,6 +83,12 @@ def main(argv):
                                    **common)
             margins.append((j, float(flown.time[k]), result.best_volume_margin, achieved))
         kind = "one intruder" if row.n_bogeys == 1 else "several intruders"
+        ideal = simulate(scenario.model_copy(update={"sensor": scenario.sensor.model_copy(
+            update={"noise_std": 0.0, "detection_probability": 1.0})}))
+        still_lost = cylinder_entry(ideal.time, ideal.host_position, ideal.bogey_position,
+                                    radius, half_height)[0]
+        perfect[kind][0] += 1
+        perfect[kind][1] += bool(still_lost)
         if not margins:
             counts[kind][2] += 1  # no single intruder's entry found: not judged here
         elif all(m >= 1.0 for _, _, m, _ in margins):
@@ -104,6 +114,7 @@ def main(argv):
                 rules[i] += bool(result.escapes_volume)
                 alone.append(f"{result.best_volume_margin:.2f}")
             line += "; rules alone: " + " ".join(alone)
+        line += "; perfect sensor: " + ("lost" if still_lost else "clear")
         if listing:
             print(f"{int(row.seed)} ({kind}): margin from the flown state {line}")
     print(f"{len(losses)} avoidable volume losses in {folder}")
@@ -114,6 +125,10 @@ def main(argv):
     if shares:
         print(f"  where not: flown margin / best margin from the flown state, median "
               f"{np.median(shares):.3f} (min {np.min(shares):.3f}, {len(shares)} intruders)")
+    for kind, (total, lost) in perfect.items():
+        if total:
+            print(f"  {kind}, with a perfect sensor (noise 0, detection probability 1): "
+                  f"{lost} of {total} still lost")
     if several:
         named = ", ".join(f"f = {f:g}: {n}" for f, n in zip(SUFFICIENCY, rules, strict=True))
         print(f"  several intruders, escaped by each rule alone (of {several}): {named}")
