@@ -58,7 +58,7 @@ def main(argv):
         "seed", "n_bogeys", "within_snmac_on", "oracle_escapes_volume"]).to_pandas()
     losses = table[table.within_snmac_on & (table.oracle_escapes_volume == True)]  # noqa: E712
     counts = {"one intruder": [0, 0, 0], "several intruders": [0, 0, 0]}
-    perfect = {"one intruder": [0, 0], "several intruders": [0, 0]}  # [losses, still lost]
+    still_lost_with_perfect_sensor = {"one intruder": 0, "several intruders": 0}
     rules = np.zeros(len(SUFFICIENCY), dtype=int)
     several = 0
     shares = []
@@ -87,8 +87,7 @@ def main(argv):
             update={"noise_std": 0.0, "detection_probability": 1.0})}))
         still_lost = cylinder_entry(ideal.time, ideal.host_position, ideal.bogey_position,
                                     radius, half_height)[0]
-        perfect[kind][0] += 1
-        perfect[kind][1] += bool(still_lost)
+        still_lost_with_perfect_sensor[kind] += bool(still_lost)
         if not margins:
             counts[kind][2] += 1  # no single intruder's entry found: not judged here
         elif all(m >= 1.0 for _, _, m, _ in margins):
@@ -125,7 +124,8 @@ def main(argv):
     if shares:
         print(f"  where not: flown margin / best margin from the flown state, median "
               f"{np.median(shares):.3f} (min {np.min(shares):.3f}, {len(shares)} intruders)")
-    for kind, (total, lost) in perfect.items():
+    for kind, lost in still_lost_with_perfect_sensor.items():
+        total = sum(counts[kind])
         if total:
             print(f"  {kind}, with a perfect sensor (noise 0, detection probability 1): "
                   f"{lost} of {total} still lost")

@@ -191,6 +191,7 @@ ORACLE_METRICS = {
 }
 """Columns of :func:`oracle_metrics` (one set per encounter: the oracle needs no strategy)."""
 
+
 def sensor_reach(scenario) -> tuple[float, float]:
     """The scenario's sensor range [m] and report latency [s]: its own settings, else
     its sensor profile's."""
