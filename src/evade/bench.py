@@ -35,7 +35,7 @@ import numpy as np
 from ._jit import kernel
 from .clock import monotonic_ns
 from .course import make_course, reference_along
-from .optim.solver import OptimalControlProblem
+from .optim.solver import SOLVER_CONFIGS, OptimalControlProblem
 from .sim.library import builtin_scenario
 from .sim.loop import (
     STATUS_DONE,
@@ -60,7 +60,7 @@ from .sim.simulator import _results, build_loop, simulate
 from .supervisor import MODE_EVASION
 
 CASES = (("1 bogey", "head-on"), ("3 bogeys", "three-bogeys"))
-SOLVERS = ("gradient", "ddp")
+SOLVERS = tuple(SOLVER_CONFIGS)  # the solver configurations, each flown and timed
 EVASION_P99_TARGET_MS = 1.0  # issue 9 item 4, at N = 100
 COST_GAP_TARGET_PCT = 0.1  # issue 9 item 4: closed-loop plans within 0.1 % of IPOPT's cost
 SPEEDUP_TARGETS = {100: 100.0, 400: 50.0}  # equal-accuracy speed-up over IPOPT
@@ -102,7 +102,9 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
     ----------
     name : str, a built-in scenario
     n_reference : int, problems of the closed loop re-solved with IPOPT
-    solver : str or None, ``planner.solver`` ("gradient" or "ddp"; None: the scenario's)
+    solver : str or None, a configuration of ``SOLVER_CONFIGS`` ("gradient", "ddp",
+        "gradient_diagonal": ``planner.solver`` and ``planner.preconditioner``; None: the
+        scenario's)
 
     Returns
     -------
@@ -116,7 +118,9 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
 
     scenario = builtin_scenario(name)
     if solver is not None:
-        scenario = scenario.with_changes(**{"planner.solver": solver})
+        name_of_solver, preconditioner = SOLVER_CONFIGS[solver]
+        scenario = scenario.with_changes(**{"planner.solver": name_of_solver,
+                                            "planner.preconditioner": preconditioner})
     simulate(scenario.with_changes(duration_s=1.0))  # compile / load caches outside timing
     timed = simulate(scenario)
     recorded = simulate(scenario, record_plans=True)
@@ -144,7 +148,7 @@ def benchmark_case(name: str, n_reference: int = 40, solver: str | None = None) 
     median = float(np.median(solve_ms))
     return {
         "scenario": name,
-        "solver": scenario.planner.solver,
+        "solver": solver or scenario.planner.solver,
         "bogeys": len(scenario.bogeys),
         "horizon": scenario.planner.horizon,
         "steps": int(len(solve_ms)),
@@ -204,40 +208,43 @@ def benchmark_targets(results: dict) -> dict:
     A target that was not measured has ``met`` None.
     """
     cases = results["cases"]
+    # the configurations the cases were flown with (SOLVER_CONFIGS, in its order)
+    solvers = [solver for solver in SOLVERS
+               if all(solver in case["by_solver"] for case in cases.values())]
     targets = {}
     speedups = results.get("speedup_equal_accuracy") or {}
     for N, wanted in SPEEDUP_TARGETS.items():
         entry = speedups.get(f"N={N}")
         measured = {solver: {start: (entry or {}).get(f"{solver}_{start}", {}).get(
-            "speedup_median") for start in ("cold", "warm")} for solver in SOLVERS}
+            "speedup_median") for start in ("cold", "warm")} for solver in solvers}
         met = {solver: None if measured[solver]["cold"] is None
-               else measured[solver]["cold"] >= wanted for solver in SOLVERS}
+               else measured[solver]["cold"] >= wanted for solver in solvers}
         targets[f"speedup_equal_accuracy_N{N}"] = {
             "target": f">= {wanted:g}x over IPOPT at N = {N}, both converged (median over "
                       "the encounters, cold start; warm shown too)",
             "measured": measured, "met": met, "met_any": _any(met)}
     exponents = (results.get("scaling") or {}).get("exponents") or {}
     growth = {solver: exponents.get(solver, {}).get("cold", {}).get("time_ms", {}).get(
-        "vs_N_per_B_from_N100", {}).get("1") for solver in SOLVERS}
+        "vs_N_per_B_from_N100", {}).get("1") for solver in solvers}
     met = {solver: None if growth[solver] is None else growth[solver] <= GROWTH_TARGET
-           for solver in SOLVERS}
+           for solver in solvers}
     targets["time_growth_exponent"] = {
         "target": f"converged solve time grows no faster than N^{GROWTH_TARGET:g} (log-log "
                   "fit over N >= 100, B = 1, cold start)",
         "measured": growth, "met": met, "met_any": _any(met)}
     p99 = {solver: {label: case["solve_ms_evasion_p99"][solver] for label, case in
-                    cases.items() if case["horizon"] == 100} for solver in SOLVERS}
+                    cases.items() if case["horizon"] == 100} for solver in solvers}
     met = {solver: None if not p99[solver] or None in p99[solver].values()
-           else max(p99[solver].values()) <= EVASION_P99_TARGET_MS for solver in SOLVERS}
+           else max(p99[solver].values()) <= EVASION_P99_TARGET_MS for solver in solvers}
     targets["evasion_p99_ms_N100"] = {
         "target": f"closed-loop solve time on EVASION steps, p99 <= {EVASION_P99_TARGET_MS:g} "
                   "ms at N = 100 (every case)",
         "measured": p99, "met": met, "met_any": _any(met)}
     gaps = {solver: {label: case["by_solver"][solver]["cost_gap_pct"]
-                     for label, case in cases.items()} for solver in SOLVERS}
+                     for label, case in cases.items()} for solver in solvers}
     worst = {solver: {label: case["by_solver"][solver]["cost_gap_pct_max_per_solve"]
-                      for label, case in cases.items()} for solver in SOLVERS}
-    met = {solver: max(gaps[solver].values()) <= COST_GAP_TARGET_PCT for solver in SOLVERS}
+                      for label, case in cases.items()} for solver in solvers}
+    met = {solver: max(gaps[solver].values()) <= COST_GAP_TARGET_PCT for solver in solvers}
     targets["closed_loop_cost_gap_pct"] = {
         "target": f"closed-loop plans within {COST_GAP_TARGET_PCT:g} % of IPOPT's cost on the "
                   "same problems (sum of our costs over the sum of IPOPT's, every case)",

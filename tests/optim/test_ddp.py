@@ -3,7 +3,7 @@ differences and their dense fallbacks, its optimum against the gradient method, 
 model without the optional kernels, and the per-step input QP on the acceleration disk.
 
 The optimum against IPOPT on the eight encounter states of ``test_reference.py`` is in
-``test_ddp_reference.py``; the stop statuses of both solvers are in ``test_status.py``.
+``test_reference_solvers.py``; the stop statuses of both solvers are in ``test_status.py``.
 """
 
 from __future__ import annotations

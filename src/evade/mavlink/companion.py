@@ -280,7 +280,7 @@ def companion_records(scenario, n_intruders: int):
     flown by the companion).
     """
     from ..optim.kernels import make_workspace
-    from ..optim.solver import input_scale
+    from ..optim.solver import input_groups, input_scale
     from ..sim.loop import make_host_state
     from ..sim.simulator import build_loop
     from ..strategies import StrategySetup, get_strategy
@@ -299,7 +299,8 @@ def companion_records(scenario, n_intruders: int):
     base = loop.hosts[0]
     host = make_host_state(
         plant_state=base.plant_state, n_states=n, n_inputs=m, horizon=N, course=base.course,
-        table=new_track_table(n_intruders), work=make_workspace(n, m, N, input_scale(model)),
+        table=new_track_table(n_intruders), work=make_workspace(n, m, N, input_scale(model),
+                                                       input_groups(model)),
         memory=spec.memory(setup), n_intruders=n_intruders,
         cooperative=np.zeros(n_intruders, dtype=np.bool_), latency_steps=0,
         warm_start=base.U)

@@ -34,8 +34,9 @@ the B column at N = 100 (its NLP build alone takes seconds at N B >= 3200).
 iterations and time per iteration against N (per B) and against B (per N).
 
 **Equal-accuracy speed-up** at N = 100 and N = 400: over ``problems`` encounters (1-3
-bogeys), IPOPT's time over ours, both converged as above, median over the encounters
-(cold and warm), with the cost gaps to IPOPT.
+bogeys), for each configuration of ``SOLVER_CONFIGS`` (the scaling grid: the two solvers
+in their default configuration), IPOPT's time over ours, both converged as above, median
+over the encounters (cold and warm), with the cost gaps to IPOPT.
 
 Times are wall clock inside the solvers (``PlanResult.solve_time``; IPOPT's solve call),
 the minimum over ``repeats`` solves (the least disturbed by other load: the machine is
@@ -52,13 +53,15 @@ import numpy as np
 
 from ..cost import build_cost
 from ..course import make_course, reference_along, straight_route
-from .solver import OptimalControlProblem, default_settings, make_solver
+from .solver import SOLVER_CONFIGS, OptimalControlProblem, default_settings, make_solver
 
 HORIZONS = (25, 50, 100, 200, 400, 800)
 BOGEYS = (1, 2, 4, 8, 16, 32)
 QUICK_HORIZONS = (25, 100, 400)
 QUICK_BOGEYS = (1, 4)
-SOLVER_NAMES = ("gradient", "ddp")
+SOLVER_NAMES = ("gradient", "ddp")  # the scaling grid
+# the equal-accuracy comparison adds the gradient method with its diagonal preconditioner
+EQUAL_ACCURACY_NAMES = tuple(SOLVER_CONFIGS)
 TOLERANCE = 1e-6  # scaled projected gradient, both solvers
 
 
@@ -107,13 +110,16 @@ def _warm_problem(model, horizon, bogeys, seed, cold_result):
 
 
 def _solve(model, problem, x0, u0, solver, repeats, cap):
+    """Solve with the configuration ``solver`` (a key of ``SOLVER_CONFIGS``)."""
+    name, preconditioner = SOLVER_CONFIGS[solver]
     settings = default_settings(max_iterations=10_000_000, tolerance=TOLERANCE,
-                                cost_tolerance=0.0, time_budget=cap)
+                                cost_tolerance=0.0, time_budget=cap,
+                                preconditioner=preconditioner)
     times = []
     result = None
     for _ in range(repeats):
         # a fresh solver each time: nothing (the gradient method's step) is carried over
-        result = make_solver(model, problem.horizon, settings, solver).solve(problem, x0, u0)
+        result = make_solver(model, problem.horizon, settings, name).solve(problem, x0, u0)
         times.append(result.solve_time)
         if result.solve_time > 1.0:
             break  # a slow solve is timed once
@@ -241,7 +247,7 @@ def equal_accuracy(model, horizon, problems=5, repeats=3, cap=10.0, progress=Non
         problem, x0 = evasion_problem(model, horizon, B, seed)
         entry = {"B": B, "seed": seed}
         cold = {}
-        for solver in SOLVER_NAMES:
+        for solver in EQUAL_ACCURACY_NAMES:
             result, seconds = _solve(model, problem, x0, problem.u_ref, solver, repeats, cap)
             cold[solver] = result
             entry[solver] = _row(result, seconds)
@@ -251,13 +257,13 @@ def equal_accuracy(model, horizon, problems=5, repeats=3, cap=10.0, progress=Non
         base = min(cold.values(), key=lambda r: r.cost)
         warm_problem, x1, warm = _warm_problem(model, horizon, B, seed, base)
         warm_results = {}
-        for solver in SOLVER_NAMES:
+        for solver in EQUAL_ACCURACY_NAMES:
             result, seconds = _solve(model, warm_problem, x1, warm, solver, repeats, cap)
             warm_results[solver] = result
             entry[f"{solver}_warm"] = _row(result, seconds)
         entry["ipopt_warm"] = _ipopt(warm_problem, x1, warm,
                                      min(r.cost for r in warm_results.values()), repeats)
-        for solver in SOLVER_NAMES:
+        for solver in EQUAL_ACCURACY_NAMES:
             for suffix in ("", "_warm"):
                 ours = entry[solver + suffix]
                 theirs = entry["ipopt" + suffix]
@@ -266,7 +272,7 @@ def equal_accuracy(model, horizon, problems=5, repeats=3, cap=10.0, progress=Non
                     else None
         per_problem.append(entry)
     summary = {"problems": per_problem}
-    for solver in SOLVER_NAMES:
+    for solver in EQUAL_ACCURACY_NAMES:
         for suffix, label in (("", "cold"), ("_warm", "warm")):
             speedups = [p[solver + suffix]["speedup"] for p in per_problem
                         if p[solver + suffix]["speedup"] is not None]
@@ -316,7 +322,7 @@ def run_solver_benchmark(quick: bool = False, model=None, repeats: int | None = 
         ipopt = ipopt_reference_available()
     # compile (or load) every kernel before the clock matters
     problem, x0 = evasion_problem(model, 25, 2)
-    for solver in SOLVER_NAMES:
+    for solver in EQUAL_ACCURACY_NAMES:
         _solve(model, problem, x0, problem.u_ref, solver, 1, 0.0)
     rows, ipopt_rows = scaling_table(model, horizons, bogeys, repeats, ipopt=ipopt,
                                      progress=progress)
@@ -362,7 +368,8 @@ def _targets(out) -> dict:
     exponents = out["scaling"]["exponents"]
 
     def best(N, start="cold"):
-        values = [speedups[f"N={N}"][f"{s}_{start}"]["speedup_median"] for s in SOLVER_NAMES]
+        values = [speedups[f"N={N}"][f"{s}_{start}"]["speedup_median"]
+                  for s in EQUAL_ACCURACY_NAMES]
         values = [v for v in values if v is not None]
         return max(values) if values else None
 
@@ -383,11 +390,12 @@ def _targets(out) -> dict:
     targets["speedup_N400_ge_50"] = None if best(400) is None else best(400) >= 50.0
     targets["time_growth_le_1.3"] = {
         s: None if g["N_from_100"] is None else g["N_from_100"] <= 1.3 for s, g in growth.items()}
-    targets["cost_gap_pct_max_warm"] = {s: 100.0 * max(gaps(s, "warm")) for s in SOLVER_NAMES}
-    targets["cost_within_0.1pct_warm"] = {s: max(gaps(s, "warm")) <= 1e-3 for s in SOLVER_NAMES}
+    names = EQUAL_ACCURACY_NAMES
+    targets["cost_gap_pct_max_warm"] = {s: 100.0 * max(gaps(s, "warm")) for s in names}
+    targets["cost_within_0.1pct_warm"] = {s: max(gaps(s, "warm")) <= 1e-3 for s in names}
     targets["cold_same_minimum_share"] = {
-        s: float(np.mean([abs(g) <= 1e-3 for g in gaps(s, "cold")])) for s in SOLVER_NAMES}
-    targets["cost_gap_pct_max_cold"] = {s: 100.0 * max(gaps(s, "cold")) for s in SOLVER_NAMES}
+        s: float(np.mean([abs(g) <= 1e-3 for g in gaps(s, "cold")])) for s in names}
+    targets["cost_gap_pct_max_cold"] = {s: 100.0 * max(gaps(s, "cold")) for s in names}
     return targets
 
 

@@ -7,7 +7,9 @@ Each piece is its own kernel, tested alone:
   arrays one by one: :func:`costate_gradient_into`);
 * :func:`solve_projected_gradient`  the iteration: direction, projection onto
   the input bounds (eq. 6), non-monotone Armijo line search, spectral
-  (Barzilai-Borwein) step, stopping rules.
+  (Barzilai-Borwein) step, stopping rules;
+* :func:`diagonal_metric`   the optional per-step diagonal preconditioner
+  (``SolverSettings.preconditioner``).
 
 Shapes: ``U`` (N, m) inputs, ``X`` (N+1, n) states, ``x_ref`` (N+1, n),
 ``u_ref`` (N, m), ``obstacles`` (B, N+1, 3) predicted bogey positions [m],
@@ -44,7 +46,7 @@ from ..cost import (
     terminal_gradient,
     weight_arrays,
 )
-from ..vehicles.base import model_project, model_step, model_vjp
+from ..vehicles.base import model_expansion, model_project, model_step, model_vjp
 
 STATUS_CONVERGED = 0
 STATUS_MAX_ITERATIONS = 1
@@ -67,6 +69,9 @@ STATUS_TABLE = (
 STATUS_MESSAGES = {code: message for code, _, message in STATUS_TABLE}
 STATUS_NAMES = {code: name for code, name, _ in STATUS_TABLE}
 _HISTORY = 16  # length of the cost history of the non-monotone line search
+PRECONDITIONER_NONE = 0
+PRECONDITIONER_DIAGONAL = 1
+PRECONDITIONERS = {"none": PRECONDITIONER_NONE, "diagonal": PRECONDITIONER_DIAGONAL}
 
 
 class SolverSettings(NamedTuple):
@@ -80,6 +85,7 @@ class SolverSettings(NamedTuple):
     memory: int  # non-monotone memory (1 = monotone), at most 16
     step_min: float
     step_max: float
+    preconditioner: int = PRECONDITIONER_NONE  # gradient method: PRECONDITIONERS
 
 
 class Workspace(NamedTuple):
@@ -103,11 +109,24 @@ class Workspace(NamedTuple):
     input_scale: np.ndarray  # (m,) typical input magnitude [input units]
     history: np.ndarray  # (16,)
     step: np.ndarray  # (1,) spectral step carried between solves
+    metric: np.ndarray  # (N, m) per-step input metric of the diagonal preconditioner
+    input_group: np.ndarray  # (m,) int: inputs coupled by eq. (6) share a group
 
 
-def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) -> Workspace:
-    """Allocate a :class:`Workspace` for ``horizon`` steps."""
+def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale,
+                   input_groups=None) -> Workspace:
+    """Allocate a :class:`Workspace` for ``horizon`` steps.
+
+    ``input_groups`` (m,) ints: inputs whose admissible set of eq. (6) is coupled (the
+    rotorcraft's acceleration disk) must share a group, so that the diagonal
+    preconditioner scales them alike and the projection stays exact in its metric.
+    ``None`` puts all inputs in one group (always safe).
+    """
     N, n, m = horizon, n_states, n_inputs
+    groups = np.zeros(m, dtype=np.int64) if input_groups is None else np.ascontiguousarray(
+        input_groups, dtype=np.int64)
+    if groups.shape != (m,):
+        raise ValueError(f"input_groups must have {m} entries")
     return Workspace(
         X=np.zeros((N + 1, n)), X_trial=np.zeros((N + 1, n)), U_trial=np.zeros((N, m)),
         U_best=np.zeros((N, m)), X_best=np.zeros((N + 1, n)),
@@ -115,7 +134,8 @@ def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) -> W
         costate=np.zeros(n), costate_next=np.zeros(n), A=np.zeros((n, n)), B=np.zeros((n, m)),
         lx=np.zeros(n), lu=np.zeros(m), u_tmp=np.zeros(m),
         input_scale=np.ascontiguousarray(input_scale, dtype=np.float64),
-        history=np.zeros(_HISTORY), step=np.ones(1),
+        history=np.zeros(_HISTORY), step=np.ones(1), metric=np.ones((N, m)),
+        input_group=groups,
     )
 
 
@@ -326,6 +346,78 @@ def nonfinite_start(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
 
 
 @kernel
+def diagonal_metric(model, cost, X, U, scale, groups, metric):
+    """Per-step diagonal preconditioner of the gradient method, written into ``metric``.
+
+    ``h[k, j] = r_j + b_j^T S_{k+1} b_j`` is the diagonal of the Hessian of the
+    quadratic terms of eq. (5) (Q, R, Q_F) with respect to input ``j`` at step
+    ``k``, condensed through the dynamics linearised along ``X`` (N+1, n) under
+    ``U`` (N, m): ``S_N = Q_F``, ``S_k = Q + A_k^T S_{k+1} A_k`` (the proximity
+    penalty is left out: its curvature changes sign). An input's effect on the
+    rest of the horizon falls with the steps left, so ``h`` falls along the
+    horizon (for the horizontal acceleration of the benchmark's problems, by 4x
+    over N = 100 and 75x over N = 400), and it differs between inputs.
+
+    In the scaled inputs (``scale`` (m,), :func:`evade.optim.solver.input_scale`)
+    ``c = h S^2``, taken as its largest member over each group of ``groups``
+    (m,) (coupled inputs need one metric for the projection of eq. (6) to stay
+    exact), floored at 1e-12 of its largest value and divided by its geometric
+    mean. ``metric[k, j] = S_j^2 / c[k, j]`` [input units^2 per cost unit]
+    replaces ``S_j^2`` in the direction ``P(u - step metric g) - u``.
+    """
+    N = U.shape[0]
+    m = U.shape[1]
+    n = X.shape[1]
+    q, r, qf = weight_arrays(cost)
+    S = np.zeros((n, n))
+    Hxx = np.empty((n, n))
+    W = np.empty((n, n))
+    A = np.empty((n, n))
+    Bm = np.empty((n, m))
+    Huu = np.empty((m, m))
+    Hux = np.empty((m, n))
+    vx = np.zeros(n)
+    gx = np.empty(n)
+    gu = np.empty(m)
+    for i in range(n):
+        S[i, i] = qf[i]
+    largest = 0.0
+    for k in range(N - 1, -1, -1):
+        model_expansion(model, X[k], U[k], vx, S, gx, gu, Hxx, Huu, Hux, A, Bm, W)
+        for j in range(m):
+            metric[k, j] = (r[j] + Huu[j, j]) * scale[j] * scale[j]
+        for j in range(m):  # one value per group: the largest
+            for i in range(m):
+                if groups[i] == groups[j] and metric[k, i] > metric[k, j]:
+                    metric[k, j] = metric[k, i]
+        for j in range(m):
+            if np.isfinite(metric[k, j]):
+                largest = max(largest, metric[k, j])
+        for i in range(n):
+            for c in range(n):
+                S[i, c] = Hxx[i, c]
+            S[i, i] += q[i]
+    if not largest > 0.0 or not np.isfinite(largest):
+        for k in range(N):  # nothing to scale by: the plain metric S^2
+            for j in range(m):
+                metric[k, j] = scale[j] * scale[j]
+        return
+    floor = 1e-12 * largest
+    log_sum = 0.0
+    for k in range(N):
+        for j in range(m):
+            value = metric[k, j]
+            if not value >= floor:  # also NaN
+                value = floor
+            metric[k, j] = value
+            log_sum += np.log(value)
+    mean = np.exp(log_sum / (N * m))
+    for k in range(N):
+        for j in range(m):
+            metric[k, j] = scale[j] * scale[j] * mean / metric[k, j]
+
+
+@kernel
 def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work):
     """Minimise V(U) of eq. (4) over admissible inputs, starting from ``U``.
 
@@ -370,6 +462,10 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
                           costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
     if not all_finite(G):
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
+    precondition = settings.preconditioner == PRECONDITIONER_DIAGONAL
+    metric = work.metric
+    if precondition:
+        diagonal_metric(model, cost, X, U, scale, work.input_group, metric)
     memory = max(1, min(settings.memory, _HISTORY))
     history = work.history
     for h in range(memory):
@@ -393,8 +489,12 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             model_project(model, u_tmp)
             for j in range(m):
                 pg_norm = max(pg_norm, abs(u_tmp[j] - U[k, j]) / scale[j])
-            for j in range(m):
-                u_tmp[j] = U[k, j] - step * scale[j] * scale[j] * G[k, j]
+            if precondition:
+                for j in range(m):
+                    u_tmp[j] = U[k, j] - step * metric[k, j] * G[k, j]
+            else:
+                for j in range(m):
+                    u_tmp[j] = U[k, j] - step * scale[j] * scale[j] * G[k, j]
             model_project(model, u_tmp)
             for j in range(m):
                 D[k, j] = u_tmp[j] - U[k, j]
@@ -467,7 +567,10 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             for j in range(m):
                 s = work.U_trial[k, j] - U[k, j]
                 y = work.gradient_new[k, j] - G[k, j]
-                ss += (s / scale[j]) ** 2
+                if precondition:
+                    ss += s * s / metric[k, j]
+                else:
+                    ss += (s / scale[j]) ** 2
                 sy += s * y
         step = settings.step_max if sy <= 0.0 else min(max(ss / sy, settings.step_min),
                                                        settings.step_max)

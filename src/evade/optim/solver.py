@@ -24,6 +24,8 @@ from ..errors import ConfigError, real_number
 from ..vehicles.base import planning_kernels
 from .ddp import make_ddp_workspace, solve_ddp
 from .kernels import (
+    PRECONDITIONER_NONE,
+    PRECONDITIONERS,
     STATUS_CONVERGED,
     STATUS_MESSAGES,
     STATUS_NAMES,
@@ -37,6 +39,13 @@ from .kernels import (
 )
 
 SOLVERS = ("gradient", "ddp")
+SOLVER_CONFIGS = {
+    "gradient": ("gradient", "none"),
+    "ddp": ("ddp", "none"),
+    "gradient_diagonal": ("gradient", "diagonal"),
+}
+"""The configurations the benchmarks compare: name -> (``planner.solver``,
+``planner.preconditioner``)."""
 
 
 def default_settings(**changes) -> SolverSettings:
@@ -47,16 +56,29 @@ def default_settings(**changes) -> SolverSettings:
     relative decrease of the next step (|g^T d| / |V| for the gradient method,
     the quadratic model's full-step decrease for DDP; its own status), a 10 ms
     wall-clock budget (a quarter of the 40 ms control period; 0 = none),
-    Armijo constant 1e-4, non-monotone memory 8, spectral step in [1e-8, 1e3]
-    (the last three: gradient method; DDP uses the Armijo constant as its
-    line-search acceptance ratio).
+    Armijo constant 1e-4, non-monotone memory 8, spectral step in [1e-8, 1e3],
+    ``preconditioner="none"`` (or ``"diagonal"``: the per-step diagonal metric of
+    :func:`evade.optim.kernels.diagonal_metric`) (the last four: gradient method;
+    DDP uses the Armijo constant as its line-search acceptance ratio and ignores the
+    preconditioner).
     """
     values = dict(max_iterations=60, tolerance=1e-3, cost_tolerance=1e-5, time_budget=0.010,
-                  armijo=1e-4, memory=8, step_min=1e-8, step_max=1e3)
+                  armijo=1e-4, memory=8, step_min=1e-8, step_max=1e3,
+                  preconditioner=PRECONDITIONER_NONE)
     unknown = set(changes) - set(values)
     if unknown:
         raise ConfigError(sorted(unknown)[0], "unknown solver setting")
     values.update(changes)
+    preconditioner = values["preconditioner"]
+    if isinstance(preconditioner, str):
+        if preconditioner not in PRECONDITIONERS:
+            raise ConfigError("preconditioner", f"must be one of {', '.join(PRECONDITIONERS)}"
+                                                f", got {preconditioner!r}")
+        values["preconditioner"] = PRECONDITIONERS[preconditioner]
+    elif isinstance(preconditioner, bool) or preconditioner not in PRECONDITIONERS.values():
+        raise ConfigError("preconditioner", f"must be one of {', '.join(PRECONDITIONERS)}, "
+                                            f"got {preconditioner!r}")
+    values["preconditioner"] = int(values["preconditioner"])
     for name in ("max_iterations", "memory"):
         value = values[name]
         if isinstance(value, bool) or not isinstance(value, numbers.Integral | float) or (
@@ -365,7 +387,7 @@ class _Solver:
         self.horizon = int(horizon)
         self.settings = _checked_settings(settings)
         self.work = self._make_workspace(model.n_states, model.n_inputs, self.horizon,
-                                         input_scale(model))
+                                         input_scale(model), input_groups(model))
         self.u = np.zeros((self.horizon, model.n_inputs))
 
     def solve(self, problem: OptimalControlProblem, x0, u0=None) -> PlanResult:
@@ -407,8 +429,8 @@ class GradientSolver(_Solver):
     name = "gradient"
 
     @staticmethod
-    def _make_workspace(n, m, N, scale):
-        return make_workspace(n, m, N, scale)
+    def _make_workspace(n, m, N, scale, groups):
+        return make_workspace(n, m, N, scale, groups)
 
     @staticmethod
     def _kernel(*args):
@@ -428,7 +450,7 @@ class DDPSolver(_Solver):
     name = "ddp"
 
     @staticmethod
-    def _make_workspace(n, m, N, scale):
+    def _make_workspace(n, m, N, scale, groups):
         return make_ddp_workspace(n, m, N, scale)
 
     @staticmethod
@@ -440,6 +462,19 @@ def input_scale(model) -> np.ndarray:
     """Typical magnitude of each input [input units]: half its bound range."""
     scale = 0.5 * (np.asarray(model.u_max, dtype=float) - np.asarray(model.u_min, dtype=float))
     return np.where(scale > 0, scale, 1.0)
+
+
+def input_groups(model) -> np.ndarray:
+    """Which inputs share a metric in the diagonal preconditioner (m,) ints: the model's
+    ``input_groups`` (inputs coupled by eq. (6) in one group), else all in one group."""
+    groups = getattr(model, "input_groups", None)
+    if groups is None:
+        return np.zeros(model.n_inputs, dtype=np.int64)
+    groups = np.asarray(groups, dtype=np.int64)
+    if groups.shape != (model.n_inputs,):
+        raise ConfigError("model", f"{type(model).__name__}.input_groups needs "
+                                   f"{model.n_inputs} entries, one per input")
+    return groups
 
 
 def make_solver(model, horizon: int, settings: SolverSettings | None = None,

@@ -14,7 +14,7 @@ from ..course import load_track, make_course, straight_route, track_course
 from ..errors import ConfigError
 from ..frames import heading_from_compass_deg
 from ..optim.kernels import STATUS_TIME_BUDGET, make_workspace
-from ..optim.solver import default_settings, input_scale
+from ..optim.solver import default_settings, input_groups, input_scale
 from ..prediction import PREDICT_EQ9, PREDICT_KALMAN
 from ..profiles import resolve as resolve_profile
 from ..sensing import sensor_profile
@@ -464,7 +464,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
     solver = default_settings(max_iterations=planner.max_iterations,
                               tolerance=planner.tolerance,
                               cost_tolerance=planner.cost_tolerance,
-                              time_budget=planner.time_budget_ms * 1e-3)
+                              time_budget=planner.time_budget_ms * 1e-3,
+                              preconditioner=planner.preconditioner)
     H, B = len(host_specs), len(scenario.bogeys)
     I = H - 1 + B
     vehicles, guidances, strategies, hosts, all_costs = [], [], [], [], []
@@ -505,7 +506,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
             plant_state=plant.lift(y0), n_states=n, n_inputs=m, horizon=N,
             course=(make_course(model, route, spec_h.cruise_speed) if timed[h] is None
                     else timed[h]),
-            table=new_track_table(I), work=make_workspace(n, m, N, input_scale(model)),
+            table=new_track_table(I), work=make_workspace(n, m, N, input_scale(model),
+                                                       input_groups(model)),
             memory=spec.memory(setup), n_intruders=I, cooperative=cooperative,
             latency_steps=settings.latency_steps, warm_start=np.tile(u0, (N, 1)),
             history=new_truth_history(I, sensor, float(planner.dt))))

@@ -455,6 +455,9 @@ class VehicleModel:
     heading_index: int | None = None
     accel_inputs: tuple[int, int] = (0, 1)  # the inputs that command horizontal acceleration
     climb_input: int | None = 2  # the input that commands the vertical speed (None: none)
+    # inputs coupled by the admissible set of eq. (6) share a number (None: all coupled);
+    # the gradient method's diagonal preconditioner scales each group alike
+    input_groups: tuple[int, ...] | None = None
     input_weights: dict = {}  # mode name -> diag R of eq. (5) (None in CostWeights uses it)
     tracking_state_weights: tuple = ()  # diag Q of the LQR gain of eq. (7)
     tracking_input_weights: tuple = ()  # diag R of the LQR gain of eq. (7)

@@ -462,6 +462,7 @@ class FixedWingPlanningModel(VehicleModel):
     accel_inputs = (0, 1)
     input_frame = "path"  # the rotorcraft's accel_inputs are world-frame ("world")
     climb_input = 2  # vz_cmd
+    input_groups = (0, 1, 2)  # three independent boxes (eq. 6)
     # R of eq. (5) per supervisor mode (chosen, Bryson-style 1 / acceptable^2: NORMAL bank
     # 0.1 rad, speed 2 m/s, vz 1 m/s; EVASION bank 0.5 rad, speed 10 m/s, vz 5 m/s)
     input_weights = {"normal": (100.0, 0.25, 1.0), "evasion": (4.0, 0.01, 0.04)}

@@ -323,6 +323,7 @@ class RotorcraftPlanningModel(VehicleModel):
     heading_index = 8
     accel_inputs = (0, 1)  # ax_cmd, ay_cmd: the tie-break's lateral seed acts on these
     climb_input = 2  # vz_cmd
+    input_groups = (0, 0, 1, 2)  # ax_cmd and ay_cmd share the acceleration disk of eq. (6)
     # R of eq. (5) per supervisor mode (chosen; the README's parameter table)
     input_weights = {"normal": (0.5, 0.5, 1.0, 0.5), "evasion": (0.02, 0.02, 0.05, 0.05)}
     # Q and R of the LQR gain of eq. (7) (chosen, Bryson-style; evade.control's doc)
