@@ -150,6 +150,10 @@ def test_scenario_key_reaches_the_solver_and_is_checked():
     with pytest.raises(ConfigError) as error:
         scenario.with_changes(**{"planner.preconditioner": "exact"})
     assert "preconditioner" in str(error.value)
+    with pytest.raises(ConfigError) as error:
+        scenario.with_changes(**{"planner.preconditioner": "diagonal", "planner.solver": "ddp"})
+    assert "preconditioner" in str(error.value) and "gradient solver only" in str(error.value)
+    assert "\n" not in str(error.value)
 
 
 def test_closed_loop_flies_with_the_preconditioner():

@@ -435,6 +435,10 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     (:func:`sanitize_inputs`), cost NaN when ``x0`` is not finite (else the
     cost of that ``U``, possibly NaN), norm inf. A non-finite cost or gradient
     met during the solve: ``STATUS_NONFINITE`` with the best finite iterate.
+
+    ``settings.preconditioner``: ``PRECONDITIONER_DIAGONAL`` replaces the metric
+    ``S^2`` of the direction and of the spectral step by :func:`diagonal_metric`,
+    computed once at the start; the stationarity test keeps ``S``.
     """
     start = monotonic_ns()
     N = U.shape[0]

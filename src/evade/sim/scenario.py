@@ -338,6 +338,13 @@ class PlannerSpec(_Strict):
     # where the NORMAL course reference starts: the plan's start x0, or the measured position
     reference_from: Literal["plan", "position"] | None = None
 
+    @model_validator(mode="after")
+    def _preconditioner_of_the_gradient_method(self):
+        if self.preconditioner != "none" and self.solver != "gradient":
+            raise ValueError("preconditioner: applies to the gradient solver only (planner."
+                             f"solver is {self.solver!r})")
+        return self
+
 
 class SupervisorSpec(_Strict):
     caution_radius: Length = 50.0  # sigma_c [m]
