@@ -362,7 +362,7 @@ def diagonal_metric(model, cost, X, U, scale, groups, metric):
     ``c = h S^2``, taken as its largest member over each group of ``groups``
     (m,) (coupled inputs need one metric for the projection of eq. (6) to stay
     exact), floored at 1e-12 of its largest value and divided by its geometric
-    mean. ``metric[k, j] = S_j^2 / c[k, j]`` [input units^2 per cost unit]
+    mean. ``metric[k, j] = S_j^2 / c[k, j]`` [input units^2, as ``S_j^2``]
     replaces ``S_j^2`` in the direction ``P(u - step metric g) - u``.
     """
     N = U.shape[0]
