@@ -147,6 +147,9 @@ def test_scenario_key_reaches_the_solver_and_is_checked():
     assert scenario.planner.preconditioner == "none"
     changed = scenario.with_changes(**{"planner.preconditioner": "diagonal"})
     assert changed.planner.preconditioner == "diagonal"
+    # `--set planner.preconditioner=none` parses "none" to null: that is "none" too
+    assert changed.with_changes(**{"planner.preconditioner": None}).planner.preconditioner \
+        == "none"
     with pytest.raises(ConfigError) as error:
         scenario.with_changes(**{"planner.preconditioner": "exact"})
     assert "preconditioner" in str(error.value)
@@ -174,3 +177,22 @@ def test_solver_object_uses_the_model_groups():
     solver = GradientSolver(MODEL, 20, default_settings(preconditioner="diagonal"))
     assert list(solver.work.input_group) == [0, 0, 1, 2]
     assert solver.work.metric.shape == (20, 4)
+
+
+def test_a_stationary_start_skips_the_metric():
+    """A warm start that already passes the stationarity test (most NORMAL periods of a
+    closed loop) returns at once, without computing the metric."""
+    from test_status import encounter
+
+    problem, x0 = encounter(40)
+    settings = default_settings(tolerance=1e-6, cost_tolerance=0.0, time_budget=0.0,
+                                max_iterations=5000, preconditioner="diagonal")
+    solver = GradientSolver(MODEL, 40, settings)
+    first = solver.solve(problem, x0, problem.u_ref)
+    assert first.status == STATUS_CONVERGED and first.iterations > 0
+    solver.work.metric[:] = -1.0  # a marker: left alone unless the metric is computed
+    again = solver.solve(problem, x0, first.u)
+    assert again.status == STATUS_CONVERGED and again.iterations == 0
+    assert np.all(solver.work.metric == -1.0)
+    solver.solve(problem, x0, problem.u_ref)  # not stationary: the metric is computed
+    assert np.all(solver.work.metric > 0.0)

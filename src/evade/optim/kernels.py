@@ -438,7 +438,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
 
     ``settings.preconditioner``: ``PRECONDITIONER_DIAGONAL`` replaces the metric
     ``S^2`` of the direction and of the spectral step by :func:`diagonal_metric`,
-    computed once at the start; the stationarity test keeps ``S``.
+    computed once at the start unless the start is already stationary; the
+    stationarity test keeps ``S``.
     """
     start = monotonic_ns()
     N = U.shape[0]
@@ -468,7 +469,9 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
     precondition = settings.preconditioner == PRECONDITIONER_DIAGONAL
     metric = work.metric
-    if precondition:
+    if precondition and projected_gradient_norm(model, U, G, scale, u_tmp) > \
+            settings.tolerance:
+        # only when the solve will iterate (a stationary warm start stops at once)
         diagonal_metric(model, cost, X, U, scale, work.input_group, metric)
     memory = max(1, min(settings.memory, _HISTORY))
     history = work.history

@@ -323,8 +323,10 @@ class PlannerSpec(_Strict):
     horizontal_only: Flag = False  # evade in the horizontal plane only (the flight test)
     solver: Literal["gradient", "ddp"] = "gradient"  # the paper's costate method, or DDP
     # the gradient method's metric: the scaled inputs, or a per-step diagonal (the
-    # condensed curvature of eq. (5)'s quadratic terms; evade.optim.kernels.diagonal_metric)
-    preconditioner: Literal["none", "diagonal"] = "none"
+    # condensed curvature of eq. (5)'s quadratic terms; evade.optim.kernels.diagonal_metric);
+    # null (``--set planner.preconditioner=none`` parses to it) is "none"
+    preconditioner: Annotated[Literal["none", "diagonal"], BeforeValidator(
+        lambda value: "none" if value is None else value)] = "none"
     # the settings the profile decides (None: the profile's value; evade.profiles)
     volume_margin: Annotated[float, _Number, Field(ge=0, le=10, allow_inf_nan=False)] | None = \
         None  # the planner keeps the volume x (1 + margin)
