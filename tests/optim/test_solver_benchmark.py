@@ -34,7 +34,9 @@ def test_fit_recovers_a_power_law():
 def test_a_small_grid_runs_and_reports_converged_solves():
     rows, ipopt_rows = benchmark.scaling_table(MODEL, (25, 50), (1, 2), repeats=1, ipopt=False)
     assert ipopt_rows == []
-    assert len(rows) == 2 * 2 * 2 * 2  # N x B x solver x start
+    configurations = len(benchmark.SOLVER_NAMES)
+    assert set(benchmark.SOLVER_NAMES) == {"gradient", "ddp", "gradient_diagonal"}
+    assert len(rows) == 2 * 2 * configurations * 2  # N x B x configuration x start
     for row in rows:
         assert row["converged"], row
         assert row["projected_gradient_norm"] <= benchmark.TOLERANCE
@@ -43,7 +45,9 @@ def test_a_small_grid_runs_and_reports_converged_solves():
         for B in (1, 2):
             costs = [r["cost"] for r in rows if r["N"] == N and r["B"] == B
                      and r["start"] == "warm"]
-            assert costs[0] == pytest.approx(costs[1], rel=1e-6)  # the same warm problem
+            assert len(costs) == configurations
+            # the same warm problem, solved by each configuration to the same optimum
+            assert costs == pytest.approx([costs[0]] * configurations, rel=1e-6)
     exponents = benchmark._exponents(rows, (25, 50), (1, 2))
     assert set(exponents) == {"time_ms", "iterations", "per_iteration_us"}
     json.dumps(exponents)  # JSON-ready

@@ -26,17 +26,18 @@ one control period later (the host at the first planned state, the predictions o
 on), started from the cold solution shifted by one step, as the closed loop does; IPOPT
 gets the same warm start.
 
-**Grid.** N in {25, 50, 100, 200, 400, 800} x B in {1, 2, 4, 8, 16, 32} for both solvers
-(``quick``: N in {25, 100, 400}, B in {1, 4}). IPOPT is sampled: the N row at B = 1 and
-the B column at N = 100 (its NLP build alone takes seconds at N B >= 3200).
+**Grid.** N in {25, 50, 100, 200, 400, 800} x B in {1, 2, 4, 8, 16, 32} for each
+configuration of ``SOLVER_CONFIGS`` (the two solvers, and the gradient method with its
+diagonal preconditioner; ``quick``: N in {25, 100, 400}, B in {1, 4}). IPOPT is
+sampled: the N row at B = 1 and the B column at N = 100 (its NLP build alone takes
+seconds at N B >= 3200).
 
 **Fits.** Growth exponents by log-log least squares over the converged cells: time,
 iterations and time per iteration against N (per B) and against B (per N).
 
 **Equal-accuracy speed-up** at N = 100 and N = 400: over ``problems`` encounters (1-3
-bogeys), for each configuration of ``SOLVER_CONFIGS`` (the scaling grid: the two solvers
-in their default configuration), IPOPT's time over ours, both converged as above, median
-over the encounters (cold and warm), with the cost gaps to IPOPT.
+bogeys), for each configuration of ``SOLVER_CONFIGS``, IPOPT's time over ours, both
+converged as above, median over the encounters (cold and warm), with the cost gaps to IPOPT.
 
 Times are wall clock inside the solvers (``PlanResult.solve_time``; IPOPT's solve call),
 the minimum over ``repeats`` solves (the least disturbed by other load: the machine is
@@ -59,10 +60,10 @@ HORIZONS = (25, 50, 100, 200, 400, 800)
 BOGEYS = (1, 2, 4, 8, 16, 32)
 QUICK_HORIZONS = (25, 100, 400)
 QUICK_BOGEYS = (1, 4)
-SOLVER_NAMES = ("gradient", "ddp")  # the scaling grid
-# the equal-accuracy comparison adds the gradient method with its diagonal preconditioner
-EQUAL_ACCURACY_NAMES = tuple(SOLVER_CONFIGS)
-TOLERANCE = 1e-6  # scaled projected gradient, both solvers
+# the configurations of the scaling grid and of the equal-accuracy comparison
+SOLVER_NAMES = tuple(SOLVER_CONFIGS)
+EQUAL_ACCURACY_NAMES = SOLVER_NAMES
+TOLERANCE = 1e-6  # scaled projected gradient, every configuration
 
 
 def evasion_problem(model, horizon: int, bogeys: int, seed: int = 0, step: int = 0):
@@ -211,7 +212,7 @@ def scaling_table(model, horizons, bogeys, repeats=3, cap=10.0, ipopt=True, prog
                 result, seconds = _solve(model, problem, x0, problem.u_ref, solver, repeats, cap)
                 cold[solver] = result
                 rows.append(dict(solver=solver, start="cold", N=N, B=B, **_row(result, seconds)))
-            # warm: one period on, from the better cold plan shifted (the same for both)
+            # warm: one period on, from the best cold plan shifted (the same for all)
             base = min(cold.values(), key=lambda r: r.cost)
             warm_problem, x1, warm = _warm_problem(model, N, B, 1000 * N + B, base)
             warm_results = {}
