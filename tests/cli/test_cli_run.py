@@ -126,6 +126,21 @@ def test_python_dash_m_help(tmp_path):
         assert command in proc.stdout
 
 
+
+@pytest.mark.parametrize(("command", "shown"), [
+    (["replay", "--help"], ("Sensor range [m]", "out/replay-NAME/")),
+    (["mavlink", "--help"], ("[ms]", "[s] is stale", "out/mavlink/SCENARIO/")),
+    (["run", "--help"], ("out/SCENARIO/",)),
+])
+def test_help_keeps_units_and_placeholders(command, shown):
+    """Units in square brackets and the output-folder placeholders reach the help text
+    (a markup mode that reads ``[m]`` as a style tag, or ``<name>`` as HTML, drops them)."""
+    result = runner.invoke(app, command, terminal_width=200)
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    for fragment in shown:
+        assert fragment in text, fragment
+
 # --- a user scenario ------------------------------------------------------------
 
 def test_user_toml_scenario_collision_is_a_result(tmp_path):

@@ -237,8 +237,12 @@ def bench_campaign_command(
         "--json", help="Print the results as one JSON object on stdout.")] = False,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
 ):
-    """Campaign throughput: closed-loop encounter-steps per second (avoidance on), and
-    where the time goes per block (``block_us_per_step``)."""
+    """Campaign throughput: encounter-steps per second, and the time of each block.
+
+    Flies the campaign with avoidance on and off. Reports the equipped
+    encounter-steps per second, and where a step's time goes per block of
+    Fig. 1 (block_us_per_step).
+    """
     from ..bench import campaign_benchmark
 
     if n < 2:

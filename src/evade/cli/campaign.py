@@ -334,7 +334,7 @@ def sweep(
                       "e.g. bogeys.0.speed=2,5,10); repeat for a Cartesian grid.",
         show_default=False)] = None,
     out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="Output folder (default: out/sweep-<scenario>/).",
+        "--out", "-o", help="Output folder (default: out/sweep-SCENARIO/).",
         file_okay=False, show_default=False)] = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help="Print the rows as JSON on stdout.")] = False,

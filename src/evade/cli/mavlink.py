@@ -93,7 +93,7 @@ def mavlink(
         "--json", help="Print the summary as one JSON object on stdout at exit.")] = False,
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="Folder for companion.tlog, steps.parquet, companion.log "
-        "(default: out/mavlink/<scenario>/).", file_okay=False, show_default=False)] = None,
+        "(default: out/mavlink/SCENARIO/).", file_okay=False, show_default=False)] = None,
     duration: Annotated[float | None, typer.Option(
         "--duration", help="Stop after this many seconds (default: until the simulated "
         "autopilot ends its run, or Ctrl-C).", show_default=False)] = None,
@@ -199,7 +199,7 @@ def sitl(
     ] = False,
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="Folder for sitl.tlog, truth.parquet, sitl.log (default: "
-        "out/sitl/<scenario>/).", file_okay=False, show_default=False)] = None,
+        "out/sitl/SCENARIO/).", file_okay=False, show_default=False)] = None,
     origin: Annotated[str | None, typer.Option(
         "--origin", help="Geodetic origin LAT,LON,ALT (default: ArduPilot SITL's CMAC, "
         "-35.363262,149.165237,584).", show_default=False)] = None,
@@ -217,9 +217,12 @@ def sitl(
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log events to stderr.")
     ] = False,
 ):
-    """A simulated autopilot: evade's R-50 plant behind a MAVLink endpoint (for tests and
-    demos). It flies the scenario's route as a mission, obeys GUIDED setpoints, mode
-    changes and MISSION_SET_CURRENT, and sends the scenario's bogeys as ADS-B."""
+    """A simulated autopilot: evade's R-50 plant behind a MAVLink endpoint.
+
+    For tests and demos. It flies the scenario's route as a mission, obeys
+    GUIDED setpoints, mode changes and MISSION_SET_CURRENT, and sends the
+    scenario's bogeys as ADS-B.
+    """
     from dataclasses import replace
 
     from ..mavlink import SitlSettings

@@ -54,7 +54,7 @@ def replay(
         help="A DAIDALUS .daa / .xyz traffic file, or a folder of them (a campaign).",
         show_default=False)],
     out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="Output folder (default: out/replay-<name>/).", file_okay=False,
+        "--out", "-o", help="Output folder (default: out/replay-NAME/).", file_okay=False,
         show_default=False)] = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help="Print the result as one JSON object on stdout (table to stderr).")
