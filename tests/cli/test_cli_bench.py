@@ -41,6 +41,7 @@ def test_nested_results_print_as_tables():
     assert "solve_ms_evasion_p99.ddp" in text  # per-solver values as rows of the cases
     assert "closed loop, by solver" in text and "1 bogey ddp" in text
     assert "scaling: gradient cold" in text and "B=4" in text
+    assert "converged time per solve [ms]" in text  # the unit is not read as a style tag
     assert "scaling: ipopt cold" in text and "Maximum_Iterations_Exceeded" in text
     assert "fitted growth exponents" in text and "1 1.900" in text
     assert "speed-up over IPOPT at equal accuracy" in text and "42.000" in text

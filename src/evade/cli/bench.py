@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ConfigError
@@ -37,12 +38,14 @@ def _compact(value) -> str:
 
 
 def _table(title: str, columns, rows, first: str = "metric") -> Table:
-    table = Table(title=title, title_style="bold", header_style="bold cyan")
-    table.add_column(first)
+    """A table of plain text: titles, headers and cells are escaped, since rich reads a
+    unit in square brackets ([ms]) as a style tag and drops it."""
+    table = Table(title=escape(title), title_style="bold", header_style="bold cyan")
+    table.add_column(escape(first))
     for column in columns:
-        table.add_column(str(column), justify="right")
+        table.add_column(escape(str(column)), justify="right")
     for row in rows:
-        table.add_row(*row)
+        table.add_row(*(escape(cell) if isinstance(cell, str) else cell for cell in row))
     return table
 
 
@@ -178,7 +181,7 @@ def bench_tables(results) -> list[Table]:
         extra.add_column("key")
         extra.add_column("value", justify="right")
         for key, value in flatten(rest):
-            extra.add_row(key, value)
+            extra.add_row(escape(str(key)), escape(str(value)))
         tables.append(extra)
     return tables
 

@@ -15,13 +15,15 @@ from .common import dumps, fmt, reported, resolve_scenario
 
 def compare_table(title: str, rows: list[dict]):
     """The comparison as a rich table, a row per strategy."""
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=title, title_style="bold", header_style="bold cyan")
     for column in ("strategy", "risk ratio [95% CI]", "NMAC", "collisions (induced)",
                    "alert rate", "deviation median / p95 [m]", "rejoin rate",
                    "effort [m²/s³]", "µs / step"):
-        table.add_column(column, justify="left" if column == "strategy" else "right")
+        # escaped: rich reads a unit in square brackets ([m]) as a style tag
+        table.add_column(escape(column), justify="left" if column == "strategy" else "right")
     for row in rows:
         ci = row.get("risk_ratio_ci")
         ratio = (f"{fmt(row.get('risk_ratio'), digits=3)}"

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from .app import app
@@ -40,7 +41,7 @@ def reproduce(
     table = Table(title="evade reproduce", header_style="bold cyan")
     for column in ("scenario", "min sep [m]", "collision", "max dev [m]", "rejoin [s]",
                    "solve median / p95 [ms]"):
-        table.add_column(column)
+        table.add_column(escape(column))  # a unit in [..] is not a style tag
     for row in rows:
         table.add_row(row["scenario"], fmt(row["min_separation_m"]),
                       "[bold red]YES[/]" if row["collision"] else "no",
