@@ -3,9 +3,15 @@
 Kernels are compiled on first use and cached on disk, so later processes start
 in about a second. numba keys a cached kernel by its own source file only, so a
 change to a kernel it calls in another file would go unnoticed; the cache
-folder is therefore named after a hash of the whole package's source
+folder is therefore named after a hash of the package's source
 (``~/.cache/evade/numba/<hash>``, or ``$EVADE_CACHE_DIR/<hash>``). A user's
 ``NUMBA_CACHE_DIR`` takes precedence.
+
+The hash leaves out the layer on top (:data:`TOP_LAYER`: the command line, the figures,
+the paper reproduction and the entry point). No kernel is in it, and nothing below
+imports it (``tests/test_architecture.py``), so no compiled kernel can depend on it;
+editing a command or a figure then keeps the compiled kernels instead of compiling them
+all again (several minutes).
 """
 
 from __future__ import annotations
@@ -19,17 +25,28 @@ import numba
 from numba import njit
 from numba.core import types as numba_types
 
+# package folders and modules above every kernel (paths relative to the package)
+TOP_LAYER = ("cli", "plots", "reproduce.py", "__main__.py")
+
+
+def source_hash(package: Path) -> str:
+    """Hash [16 hex digits] of the ``.py`` files under ``package`` that kernels can
+    depend on: every one but those of :data:`TOP_LAYER`."""
+    digest = hashlib.sha1()
+    for path in sorted(package.rglob("*.py")):
+        relative = path.relative_to(package)
+        if relative.parts[0] in TOP_LAYER:
+            continue
+        digest.update(relative.as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
 
 @functools.cache
 def _source_hash() -> str:
-    """Hash of the package's source files (read once per process: the gain cache asks
+    """:func:`source_hash` of this package (read once per process: the gain cache asks
     for it on every new trim)."""
-    digest = hashlib.sha1()
-    package = Path(__file__).resolve().parent
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
+    return source_hash(Path(__file__).resolve().parent)
 
 
 def _configure_cache() -> None:
