@@ -130,12 +130,12 @@ def test_python_dash_m_help(tmp_path):
 @pytest.mark.parametrize(("command", "shown"), [
     (["replay", "--help"], ("Sensor range [m]", "out/replay-NAME/")),
     (["mavlink", "--help"], ("[ms]", "[s] is stale", "out/mavlink/SCENARIO/")),
-    (["run", "--help"], ("out/SCENARIO/",)),
+    (["run", "--help"], ("out/NAME/",)),
 ])
 def test_help_keeps_units_and_placeholders(command, shown):
     """Units in square brackets and the output-folder placeholders reach the help text
     (a markup mode that reads ``[m]`` as a style tag, or ``<name>`` as HTML, drops them)."""
-    result = runner.invoke(app, command, terminal_width=200)
+    result = runner.invoke(app, command)
     assert result.exit_code == 0, result.output
     text = " ".join(result.output.split())
     for fragment in shown:

@@ -32,7 +32,7 @@ def run(
         help="Built-in scenario name (see `evade scenarios`) or path to a .toml file.",
         show_default=False)],
     out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="Output folder (default: out/SCENARIO/).",
+        "--out", "-o", help="Output folder (default: out/NAME/, NAME the scenario's name).",
         file_okay=False, show_default=False)] = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help="Print the metrics as one JSON object on stdout (table to stderr).")
