@@ -13,7 +13,7 @@ import evade
 from evade._jit import TOP_LAYER, source_hash
 
 PACKAGE = Path(evade.__file__).resolve().parent
-TOP_MODULES = {"cli", "plots", "reproduce", "__main__"}  # evade.<name>, the layer on top
+TOP_MODULES = {Path(entry).stem for entry in TOP_LAYER}  # evade.<name>, the layer on top
 
 
 def _module_parts(path: Path) -> list[str]:
@@ -42,8 +42,7 @@ def _imported(path: Path) -> set[str]:
 def test_nothing_below_the_top_layer_imports_it():
     offenders = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        layer = _module_parts(path)[1] if len(_module_parts(path)) > 1 else ""
-        if layer in TOP_MODULES:
+        if Path(path.relative_to(PACKAGE).parts[0]).stem in TOP_MODULES:
             continue  # (evade.bench is on top too, but holds kernels: it is checked)
         for name in _imported(path):
             if name.split(".")[1] in TOP_MODULES:

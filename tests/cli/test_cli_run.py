@@ -126,7 +126,6 @@ def test_python_dash_m_help(tmp_path):
         assert command in proc.stdout
 
 
-
 @pytest.mark.parametrize(("command", "shown"), [
     (["replay", "--help"], ("Sensor range [m]", "out/replay-NAME/")),
     (["mavlink", "--help"], ("[ms]", "[s] is stale", "out/mavlink/SCENARIO/")),
@@ -140,6 +139,7 @@ def test_help_keeps_units_and_placeholders(command, shown):
     text = " ".join(result.output.split())
     for fragment in shown:
         assert fragment in text, fragment
+
 
 # --- a user scenario ------------------------------------------------------------
 
