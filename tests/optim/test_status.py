@@ -324,3 +324,13 @@ def test_a_problem_made_without_build_is_checked_too():
     with pytest.raises(ConfigError) as error:
         GradientSolver(other, N).solve(problem, x0)
     assert error.value.field == "problem"
+    # the kernels loop over the cost's sizes (compile-time constants, evade.cost.state_count):
+    # a cost of other sizes must not reach them
+    short = problem.cost._replace(state_weight=problem.cost.state_weight[:4],
+                                  terminal_weight=problem.cost.terminal_weight[:4])
+    forged = OptimalControlProblem(MODEL, short, problem.x_ref, problem.u_ref,
+                                   problem.obstacles, problem.valid)
+    for solver in (GradientSolver(MODEL, N), DDPSolver(MODEL, N)):
+        with pytest.raises(ConfigError) as error:
+            solver.solve(forged, x0)
+        assert error.value.field == "cost"

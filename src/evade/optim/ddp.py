@@ -108,9 +108,11 @@ import numpy as np
 from .._jit import inline_kernel, kernel
 from ..clock import monotonic_ns
 from ..cost import (
+    input_count,
     is_shaped,
     stage_cost,
     stage_gradient,
+    state_count,
     terminal_cost,
     terminal_gradient,
     weight_arrays,
@@ -344,7 +346,7 @@ def _local_shift(H, P, C, M, HP, L, scale, constrained):
     return np.inf
 
 
-@kernel
+@inline_kernel
 def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step, w, z, warm):
     """Solve ``min Qu^T d + 1/2 d^T H d, u_bar + d admissible`` by projected Newton.
 
@@ -356,7 +358,7 @@ def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step
     inputs, > 0) that would have made ``M`` positive definite (inf: not finite);
     ``constrained`` tells whether a constraint is active at the solution.
     """
-    m = u_bar.shape[0]
+    m = H.shape[0]
     # fast path: when the unconstrained Newton point is admissible it is the solution
     if _cholesky(H, L):
         for j in range(m):
@@ -483,18 +485,17 @@ def input_qp(model, u_bar, Qu, H, P, C, M, HP, L, scale, d, u, g, s, trial, step
     return (total_shift if np.isfinite(value) else np.inf), constrained, iteration + 1
 
 
-@kernel
-def _gains_and_value(k, constrained, Qx, Qu, Qxx, Qux, H, P, L, d, K, kff, Vx, Vxx, g, Z):
-    """Step ``k`` of the backward pass after its QP: the gains ``K[k]`` (m, n) and
-    ``kff[k] = d``, the value model ``Vx``, ``Vxx`` at step k, and the step's terms of
-    the model decrease ``(d^T Q_u, 1/2 d^T H d)``.
+@inline_kernel
+def _gains_and_value(k, constrained, n, m, Qx, Qu, Qxx, Qux, H, P, L, d, K, kff, Vx, Vxx, g, Z):
+    """Step ``k`` of the backward pass after its QP, for ``n`` states and ``m`` inputs
+    (compile-time constants in the pass, :func:`evade.cost.state_count`): the gains
+    ``K[k]`` (m, n) and ``kff[k] = d``, the value model ``Vx``, ``Vxx`` at step k, and
+    the step's terms of the model decrease ``(d^T Q_u, 1/2 d^T H d)``.
 
     With ``M = L L^T`` and ``Z = L^-1 P Q_ux`` (m, n, scratch): ``K = -L^-T Z``
     and ``V_xx = Q_xx + Q_ux^T K = Q_xx - Z^T Z`` (``M`` commutes with ``P``).
     Both triangular solves run on whole rows of ``Z``.
     """
-    m = Qu.shape[0]
-    n = Qx.shape[0]
     if constrained:
         for i in range(m):
             for c in range(n):
@@ -558,8 +559,8 @@ def _gains_and_value(k, constrained, Qx, Qu, Qxx, Qux, H, P, L, d, K, kff, Vx, V
 def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, shaped):
     """:func:`ddp_backward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
-    m = U.shape[1]
-    n = X.shape[1]
+    m = input_count(cost)
+    n = state_count(cost)
     q, r, qf = weight_arrays(cost)
     terms = hessian_terms(cost)
     hills = cost.hills
@@ -567,37 +568,39 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
     # every array once, outside the loops (a field read from the workspace
     # record inside a loop costs a reference-count update per access)
     scale = work.input_scale
-    Vx = work.Vx
-    Vxx = work.Vxx
-    Qx = work.Qx
-    Qu = work.Qu
-    Qxx = work.Qxx
-    Quu = work.Quu
-    Qux = work.Qux
-    H = work.H
-    P = work.P
-    C = work.C
-    M = work.M
-    HP = work.HP
-    Z = work.T
-    L = work.L
     K = work.feedback
     kff = work.feedforward
-    lx = work.lx
-    lu = work.lu
-    gx = work.gx
-    gu = work.gu
-    A = work.A
-    B = work.B
-    W = work.W
-    d = work.delta
-    qp_u = work.qp_u
-    qp_g = work.qp_g
-    qp_s = work.qp_s
-    qp_trial = work.qp_trial
-    qp_step = work.qp_step
-    qp_w = work.qp_w
-    qp_z = work.qp_z
+    # the per-step scratch is local, allocated with the compile-time sizes n and m: the
+    # inlined QP and gains then see constant shapes, and their loops unroll
+    Vx = np.zeros(n)
+    Vxx = np.zeros((n, n))
+    Qx = np.zeros(n)
+    Qu = np.zeros(m)
+    Qxx = np.zeros((n, n))
+    Quu = np.zeros((m, m))
+    Qux = np.zeros((m, n))
+    H = np.zeros((m, m))
+    P = np.zeros((m, m))
+    C = np.zeros((m, m))
+    M = np.zeros((m, m))
+    HP = np.zeros((m, m))
+    Z = np.zeros((m, n))
+    L = np.zeros((m, m))
+    lx = np.zeros(n)
+    lu = np.zeros(m)
+    gx = np.zeros(n)
+    gu = np.zeros(m)
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    W = np.zeros((n, n))
+    d = np.zeros(m)
+    qp_u = np.zeros(m)
+    qp_g = np.zeros(m)
+    qp_s = np.zeros(m)
+    qp_trial = np.zeros(m)
+    qp_step = np.zeros(m)
+    qp_w = np.zeros(m)
+    qp_z = np.zeros(m)
     terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, Vx, shaped)
     terminal_hessian(cost, qf, X, x_ref, obstacles, valid, N, Vxx, shaped)
     dv1 = 0.0
@@ -627,8 +630,8 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
         if shift > 0.0:
             shifted_steps += 1
         qp_total += qp_iterations
-        step_dv1, step_dv2 = _gains_and_value(k, constrained, Qx, Qu, Qxx, Qux, H, P, L, d, K,
-                                              kff, Vx, Vxx, qp_g, Z)
+        step_dv1, step_dv2 = _gains_and_value(k, constrained, n, m, Qx, Qu, Qxx, Qux, H, P, L,
+                                              d, K, kff, Vx, Vxx, qp_g, Z)
         dv1 += step_dv1
         dv2 += step_dv2
     finite = np.isfinite(dv1) and np.isfinite(dv2) and all_finite(Vx)
@@ -673,8 +676,8 @@ def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, 
                   shaped):
     """:func:`ddp_forward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
-    m = U.shape[1]
-    n = X.shape[1]
+    m = input_count(cost)
+    n = state_count(cost)
     q, r, qf = weight_arrays(cost)
     Xn = work.X_trial
     Un = work.U_trial
@@ -726,7 +729,7 @@ def _gradient_candidate(model, cost, x0, U, G, tau, x_ref, u_ref, obstacles, val
     """The spectral projected-gradient step ``U_alt = proj(U - tau S^2 G)`` of the
     first-order method, rolled out into ``X_alt``; returns ``(V, G^T (U_alt - U))``."""
     N = U.shape[0]
-    m = U.shape[1]
+    m = input_count(cost)
     slope = 0.0
     for k in range(N):
         for j in range(m):

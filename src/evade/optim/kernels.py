@@ -39,9 +39,11 @@ import numpy as np
 from .._jit import inline_kernel, kernel
 from ..clock import monotonic_ns
 from ..cost import (
+    input_count,
     is_shaped,
     stage_cost,
     stage_gradient,
+    state_count,
     terminal_cost,
     terminal_gradient,
     weight_arrays,
@@ -204,8 +206,8 @@ def _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_ne
                   lu, u_tmp, gradient, shaped):
     """:func:`costate_gradient_into` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
-    n = X.shape[1]
-    m = U.shape[1]
+    n = state_count(cost)
+    m = input_count(cost)
     q, r, qf = weight_arrays(cost)
     terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next, shaped)
     for k in range(N - 1, -1, -1):
@@ -366,8 +368,8 @@ def diagonal_metric(model, cost, X, U, scale, groups, metric):
     replaces ``S_j^2`` in the direction ``P(u - step metric g) - u``.
     """
     N = U.shape[0]
-    m = U.shape[1]
-    n = X.shape[1]
+    m = input_count(cost)
+    n = state_count(cost)
     q, r, qf = weight_arrays(cost)
     S = np.zeros((n, n))
     Hxx = np.empty((n, n))
@@ -443,7 +445,7 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     """
     start = monotonic_ns()
     N = U.shape[0]
-    m = U.shape[1]
+    m = input_count(cost)
     scale = work.input_scale
     X = work.X
     G = work.gradient
