@@ -107,9 +107,11 @@ def state_count(cost):
     """n, the number of states, as a compile-time constant.
 
     The weights are tuples, so their length is part of the record's numba type: every
-    kernel is compiled for one (n, m) anyway, and with the sizes constant its loops over
-    the state and the input unroll (both solvers run 13-28 % faster than with the
-    arrays' run-time shapes, with the same floating-point operations in the same order).
+    kernel is compiled for one (n, m) anyway, and the solvers' loops over the state and
+    the input unroll when they run to these sizes instead of the arrays' run-time shapes
+    (the same floating-point operations in the same order, so the same results to the
+    bit). The cost's own loops below keep the run-time shapes: unrolled, they made the
+    volume-shaped penalty's closed loop 3-7 % slower.
     """
     return len(cost.state_weight)
 
@@ -280,7 +282,7 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped):
     v0, v1, v2 = cost.velocity_index
     heading = cost.heading_index
     tracking = 0.0
-    for i in range(state_count(cost)):
+    for i in range(X.shape[1]):
         e = X[k, i] - x_ref[k, i]
         if i == heading:
             e = _wrap(e)
@@ -319,7 +321,7 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped):
     p0, p1, p2 = cost.position_index
     v0, v1, v2 = cost.velocity_index
     heading = cost.heading_index
-    for i in range(state_count(cost)):
+    for i in range(X.shape[1]):
         e = X[k, i] - x_ref[k, i]
         if i == heading:
             e = _wrap(e)
@@ -389,7 +391,7 @@ def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped):
     ``shaped`` from :func:`is_shaped`)."""
     value = _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped)
     effort = 0.0
-    for j in range(input_count(cost)):
+    for j in range(U.shape[1]):
         e = U[k, j] - u_ref[k, j]
         effort += r[j] * e * e
     return value + 0.5 * effort
@@ -399,7 +401,7 @@ def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped):
 def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped):
     """Write ``dL_k/dx`` into ``lx`` (n,) and ``dL_k/du`` into ``lu`` (m,)."""
     _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped)
-    for j in range(input_count(cost)):
+    for j in range(U.shape[1]):
         lu[j] = r[j] * (U[k, j] - u_ref[k, j])
 
 
