@@ -148,7 +148,13 @@ REGULARISATION_GROWTH = 8.0  # mu after an iteration without decrease: max(8 mu,
 
 
 class DDPWorkspace(NamedTuple):
-    """Preallocated arrays of one DDP solver instance (horizon N, n states, m inputs)."""
+    """Preallocated arrays of one DDP solver instance (horizon N, n states, m inputs).
+
+    The backward pass allocates its own per-step scratch (``A`` to ``qp_z`` below), with
+    the compile-time sizes of :func:`evade.cost.state_count`; the workspace's copies
+    serve the per-step kernels called alone (:func:`input_qp` from Python) and the
+    costate gradient (``A``, ``B``, ``lx``, ``lu``, ``u_tmp``).
+    """
 
     X: np.ndarray  # (N+1, n) states of the current iterate
     X_trial: np.ndarray  # (N+1, n)

@@ -1,0 +1,46 @@
+"""Converged cold solve times of the bench's equal-accuracy problems, for comparing commits.
+
+The five encounters of ``evade bench``'s equal-accuracy comparison (1-3 bogeys), cold
+start, tolerance 1e-6 on the scaled projected gradient, no deadline; each configuration
+at N = 100 and ddp also at N = 400. Run it in each checkout, one after the other, with
+nothing else running (the kernels are loaded or compiled before the clock starts):
+
+    PYTHONPATH=src python docs/scripts/solver_times.py
+
+It prints, per configuration, the median over the problems of the best of 9 solves
+[ms], and per problem ``time/iterations/cost``; equal iterations and costs mean the
+commits took the same iterates.
+"""
+
+import numpy as np
+
+from evade.optim import benchmark as bm
+from evade.optim.solver import SOLVER_CONFIGS, default_settings, make_solver
+from evade.vehicles.planning import RotorcraftPlanningModel
+
+model = RotorcraftPlanningModel(dt=0.04)
+names = ["gradient", "gradient_diagonal", "ddp"]
+warm_up, x0 = bm.evasion_problem(model, 25, 2)
+for name in names:
+    bm._solve(model, warm_up, x0, warm_up.u_ref, name, 1, 0.0)
+for N in (100, 400):
+    for name in names:
+        if N == 400 and name != "ddp":
+            continue  # the gradient configurations do not converge there (README)
+        solver, preconditioner = SOLVER_CONFIGS[name]
+        settings = default_settings(max_iterations=10_000_000, tolerance=bm.TOLERANCE,
+                                    cost_tolerance=0.0, time_budget=10.0,
+                                    preconditioner=preconditioner)
+        best, cells = [], []
+        for index in range(5):
+            bogeys, seed = 1 + index % 3, 77 + 13 * index
+            problem, x0 = bm.evasion_problem(model, N, bogeys, seed)
+            times = []
+            for _ in range(9):
+                result = make_solver(model, N, settings, solver).solve(problem, x0,
+                                                                       problem.u_ref)
+                times.append(result.solve_time)
+            best.append(min(times))
+            cells.append(f"{1e3 * min(times):.3f}/{result.iterations}/{result.cost:.9g}")
+        print(f"N={N} {name:18s} median {1e3 * np.median(best):.3f} ms | " + "  ".join(cells),
+              flush=True)
