@@ -150,10 +150,9 @@ REGULARISATION_GROWTH = 8.0  # mu after an iteration without decrease: max(8 mu,
 class DDPWorkspace(NamedTuple):
     """Preallocated arrays of one DDP solver instance (horizon N, n states, m inputs).
 
-    The backward pass allocates its own per-step scratch (``A`` to ``qp_z`` below), with
-    the compile-time sizes of :func:`evade.cost.state_count`; the workspace's copies
-    serve the per-step kernels called alone (:func:`input_qp` from Python) and the
-    costate gradient (``A``, ``B``, ``lx``, ``lu``, ``u_tmp``).
+    The backward pass allocates its own per-step scratch, with the compile-time sizes of
+    :func:`evade.cost.state_count`; ``P`` to ``HP`` here serve :func:`input_qp` called
+    alone (from Python), and ``A``, ``B``, ``lx``, ``lu``, ``u_tmp`` the costate gradient.
     """
 
     X: np.ndarray  # (N+1, n) states of the current iterate
@@ -166,24 +165,12 @@ class DDPWorkspace(NamedTuple):
     costate_next: np.ndarray  # (n,)
     A: np.ndarray  # (n, n) scratch of the dense fallbacks
     B: np.ndarray  # (n, m)
-    W: np.ndarray  # (n, n)
     lx: np.ndarray  # (n,) stage gradient
     lu: np.ndarray  # (m,)
-    Vx: np.ndarray  # (n,) cost-to-go model
-    Vxx: np.ndarray  # (n, n)
-    gx: np.ndarray  # (n,) A^T V_x
-    gu: np.ndarray  # (m,) B^T V_x
-    Qx: np.ndarray  # (n,)
-    Qu: np.ndarray  # (m,)
-    Qxx: np.ndarray  # (n, n)
-    Quu: np.ndarray  # (m, m)
-    Qux: np.ndarray  # (m, n)
-    H: np.ndarray  # (m, m) regularised Q_uu
     P: np.ndarray  # (m, m) projector onto the free input directions
     C: np.ndarray  # (m, m) curvature of the active constraints
     M: np.ndarray  # (m, m) reduced matrix
     L: np.ndarray  # (m, m) its Cholesky factor
-    T: np.ndarray  # (m, n) scratch
     dx: np.ndarray  # (n,) forward-pass state deviation
     delta: np.ndarray  # (m,) QP iterate
     qp_u: np.ndarray  # (m,)
@@ -220,10 +207,8 @@ def make_ddp_workspace(n_states: int, n_inputs: int, horizon: int, input_scale) 
     return DDPWorkspace(
         X=z((N + 1, n)), X_trial=z((N + 1, n)), U_trial=z((N, m)), gradient=z((N, m)),
         feedforward=z((N, m)), feedback=z((N, m, n)), costate=z(n), costate_next=z(n),
-        A=z((n, n)), B=z((n, m)), W=z((n, n)), lx=z(n), lu=z(m), Vx=z(n), Vxx=z((n, n)),
-        gx=z(n), gu=z(m), Qx=z(n), Qu=z(m), Qxx=z((n, n)), Quu=z((m, m)), Qux=z((m, n)),
-        H=z((m, m)), P=z((m, m)),
-        C=z((m, m)), M=z((m, m)), L=z((m, m)), T=z((m, n)), dx=z(n), delta=z(m), qp_u=z(m),
+        A=z((n, n)), B=z((n, m)), lx=z(n), lu=z(m), P=z((m, m)),
+        C=z((m, m)), M=z((m, m)), L=z((m, m)), dx=z(n), delta=z(m), qp_u=z(m),
         qp_g=z(m), qp_s=z(m), qp_trial=z(m), qp_w=z(m), qp_z=z(m), qp_step=z(m),
         HP=z((m, m)), u_tmp=z(m),
         input_scale=np.ascontiguousarray(input_scale, dtype=np.float64),
