@@ -214,7 +214,7 @@ def rotorcraft_expansion(p, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, W):
             Huu[a, b] = gains[a] * gains[b] * Vxx[rows[a], rows[b]]
 
 
-@kernel
+@inline_kernel
 def rotorcraft_tangent(p, u, g, P, C):
     """Active constraints of eq. (6) at ``u`` for the gradient ``g`` (registry kernel ``tangent``).
 
@@ -226,8 +226,12 @@ def rotorcraft_tangent(p, u, g, P, C):
     rim (the retraction is the radial projection). vz and the yaw rate are
     boxes: a component at a bound is fixed when ``-g`` pushes it outward.
     """
-    P[:, :] = 0.0
-    C[:, :] = 0.0
+    # inlined into DDP's input QP, where it runs two or three times per step: element
+    # loops, as slice assignments cost more than the 16 stores
+    for a in range(4):
+        for b in range(4):
+            P[a, b] = 0.0
+            C[a, b] = 0.0
     active = False
     norm = np.sqrt(u[0] * u[0] + u[1] * u[1])
     rim = norm >= p.max_accel * (1.0 - 1e-9) and norm > 0.0
