@@ -163,9 +163,12 @@ def rotorcraft_track_velocity(p, x, v, u):
         u[3] = HEADING_GAIN * error
 
 
-@kernel
+@inline_kernel
 def rotorcraft_expansion(p, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, W):
     """Backward-pass products with the sparsity of A and B (registry kernel ``expansion``).
+
+    Inlined into DDP's backward pass: called there once per step with eleven arrays, a
+    separate kernel cost 8 % of the pass.
 
     ``gx = A^T vx``, ``gu = B^T vx``, ``Hxx = A^T Vxx A``, ``Huu = B^T Vxx B``,
     ``Hux = B^T Vxx A``; ``W`` (9, 9) scratch. A has 17 non-zeros, B has 4.
