@@ -229,8 +229,7 @@ def rotorcraft_tangent(p, u, g, P, C):
     rim (the retraction is the radial projection). vz and the yaw rate are
     boxes: a component at a bound is fixed when ``-g`` pushes it outward.
     """
-    # inlined into DDP's input QP, where it runs two or three times per step: element
-    # loops, as slice assignments cost more than the 16 stores
+    # inlined into DDP's input QP, which calls it two or three times per step
     for a in range(4):
         for b in range(4):
             P[a, b] = 0.0
