@@ -23,14 +23,12 @@ def save(path):
     out = {}
     for N in (25, 100, 400):
         for index in range(5):
-            problem, x0 = bm.evasion_problem(model, N, 1 + index % 3, 77 + 13 * index)
+            problem, x0 = bm.evasion_problem(model, N, *bm.equal_accuracy_case(index))
             for name, (solver, preconditioner) in SOLVER_CONFIGS.items():
                 if N == 400 and solver != "ddp":
                     continue  # the gradient configurations do not converge there
                 key = f"{name}_N{N}_p{index}"
-                settings = default_settings(max_iterations=10_000_000, tolerance=bm.TOLERANCE,
-                                            cost_tolerance=0.0, time_budget=0.0,
-                                            preconditioner=preconditioner)
+                _, settings = bm.converged_settings(name, 0.0)
                 result = make_solver(model, N, settings, solver).solve(problem, x0, problem.u_ref)
                 out[key + "_u"] = result.u
                 out[key + "_meta"] = np.array([result.cost, result.iterations, result.status,

@@ -15,7 +15,7 @@ commits took the same iterates.
 import numpy as np
 
 from evade.optim import benchmark as bm
-from evade.optim.solver import SOLVER_CONFIGS, default_settings, make_solver
+from evade.optim.solver import make_solver
 from evade.vehicles.planning import RotorcraftPlanningModel
 
 model = RotorcraftPlanningModel(dt=0.04)
@@ -27,14 +27,10 @@ for N in (100, 400):
     for name in names:
         if N == 400 and name != "ddp":
             continue  # the gradient configurations do not converge there (README)
-        solver, preconditioner = SOLVER_CONFIGS[name]
-        settings = default_settings(max_iterations=10_000_000, tolerance=bm.TOLERANCE,
-                                    cost_tolerance=0.0, time_budget=10.0,
-                                    preconditioner=preconditioner)
+        solver, settings = bm.converged_settings(name, 10.0)
         best, cells = [], []
         for index in range(5):
-            bogeys, seed = 1 + index % 3, 77 + 13 * index
-            problem, x0 = bm.evasion_problem(model, N, bogeys, seed)
+            problem, x0 = bm.evasion_problem(model, N, *bm.equal_accuracy_case(index))
             times = []
             for _ in range(9):
                 result = make_solver(model, N, settings, solver).solve(problem, x0,

@@ -110,12 +110,25 @@ def _warm_problem(model, horizon, bogeys, seed, cold_result):
     return problem, cold_result.x[1].copy(), warm
 
 
+def equal_accuracy_case(index: int) -> tuple[int, int]:
+    """``(bogeys, seed)`` of the equal-accuracy comparison's encounter ``index``
+    (1, 2 and 3 bogeys in turn), for :func:`evasion_problem`."""
+    return 1 + index % 3, 77 + 13 * index
+
+
+def converged_settings(solver: str, cap: float):
+    """``(name, settings)`` of the configuration ``solver`` (a key of ``SOLVER_CONFIGS``)
+    solving to the scaled projected-gradient ``TOLERANCE`` only, within ``cap`` [s]
+    (0: no deadline)."""
+    name, preconditioner = SOLVER_CONFIGS[solver]
+    return name, default_settings(max_iterations=10_000_000, tolerance=TOLERANCE,
+                                  cost_tolerance=0.0, time_budget=cap,
+                                  preconditioner=preconditioner)
+
+
 def _solve(model, problem, x0, u0, solver, repeats, cap):
     """Solve with the configuration ``solver`` (a key of ``SOLVER_CONFIGS``)."""
-    name, preconditioner = SOLVER_CONFIGS[solver]
-    settings = default_settings(max_iterations=10_000_000, tolerance=TOLERANCE,
-                                cost_tolerance=0.0, time_budget=cap,
-                                preconditioner=preconditioner)
+    name, settings = converged_settings(solver, cap)
     times = []
     result = None
     for _ in range(repeats):
@@ -241,8 +254,7 @@ def equal_accuracy(model, horizon, problems=5, repeats=3, cap=10.0, progress=Non
     """Speed-up over IPOPT at equal accuracy on ``problems`` encounters (1-3 bogeys)."""
     per_problem = []
     for index in range(problems):
-        B = 1 + index % 3
-        seed = 77 + 13 * index
+        B, seed = equal_accuracy_case(index)
         if progress:
             progress(f"equal accuracy N={horizon} problem {index + 1}/{problems}")
         problem, x0 = evasion_problem(model, horizon, B, seed)
