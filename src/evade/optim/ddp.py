@@ -42,10 +42,16 @@ One iteration
    K_k (x_k - xbar_k))`` rolled out from ``x0``, ``alpha = 1, 1/2, ..``; a step
    is accepted when the actual decrease is at least ``settings.armijo`` times
    the decrease the quadratic model predicts, ``-(alpha dV_1 + alpha^2 dV_2)``.
+   Every term of eq. (5) is non-negative, so a trial stops as soon as its running
+   cost exceeds V: it can no longer be accepted (the same decisions as full
+   rollouts, with less work where the model is poor). An infinite trial cost is
+   thus a rejected trial; a NaN one ends the solve (``nonfinite``).
 4. **Safeguard**: the spectral projected-gradient step of the first-order
    method, ``proj(U - tau S^2 dV/dU)`` with the Barzilai-Borwein ``tau`` of the
-   last two iterates, is rolled out too (one rollout, a few per cent of an
-   iteration) and taken instead when it decreases V more (Armijo). Far from a
+   last two iterates, is rolled out too (one rollout, stopped as above once it
+   exceeds the Armijo bound or the accepted DDP trial's cost; skipped after an
+   end-game step, which it may not replace) and taken instead when it decreases
+   V more (Armijo). Far from a
    minimum, where the quadratic model of a strongly non-convex proximity term
    holds only in a tiny region (a host within a metre or two of a predicted
    bogey), the gradient step is the better one; near a minimum the Newton step
@@ -132,6 +138,7 @@ from .kernels import (
     nonfinite_start,
     projected_gradient_norm,
     rollout_cost,
+    rollout_cost_within,
     start_inputs,
 )
 
@@ -663,7 +670,7 @@ def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
 
 
 @inline_kernel
-def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
+def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work, bound,
                   shaped):
     """:func:`ddp_forward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
@@ -687,38 +694,48 @@ def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, 
             Un[k, j] = acc
         model_project(model, Un[k])
         value += stage_cost(cost, q, r, Xn, Un, x_ref, u_ref, obstacles, valid, k, shaped)
+        if value > bound:
+            return np.inf
         model_step(model, Xn[k], Un[k], Xn[k + 1])
     value += terminal_cost(cost, qf, Xn, x_ref, obstacles, valid, N, shaped)
-    return value
+    return np.inf if value > bound else value
 
 
 @kernel
-def _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+def _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work, bound):
     return _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
-                         True)
+                         bound, True)
 
 
 @kernel
-def _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+def _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work, bound):
     return _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
-                         False)
+                         bound, False)
 
 
 @kernel
-def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work):
+def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work, bound):
     """Roll out the policy ``u = proj(ubar + alpha k + K dx)`` into ``work.X_trial`` /
-    ``work.U_trial``; return its cost V."""
+    ``work.U_trial``; return its cost V, or ``inf`` as soon as the running sum exceeds
+    ``bound`` (every term of eq. (5) is non-negative, so a trial that must beat ``bound``
+    is rejected without the rest of the rollout; the trajectory is then incomplete).
+    NaN is returned as NaN."""
     if is_shaped(cost):
         return _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid,
-                               work)
-    return _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work)
+                               work, bound)
+    return _forward_g_form(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, work,
+                           bound)
 
 
 @kernel
 def _gradient_candidate(model, cost, x0, U, G, tau, x_ref, u_ref, obstacles, valid, scale,
-                        U_alt, X_alt):
+                        U_alt, X_alt, value, armijo, cap):
     """The spectral projected-gradient step ``U_alt = proj(U - tau S^2 G)`` of the
-    first-order method, rolled out into ``X_alt``; returns ``(V, G^T (U_alt - U))``."""
+    first-order method, rolled out into ``X_alt``; returns ``(V, G^T (U_alt - U))``.
+
+    ``V`` is ``inf`` once the rollout is known to fail the Armijo test from the cost
+    ``value``, ``V <= value + armijo G^T (U_alt - U)``, or to exceed ``cap``; NaN stays
+    NaN."""
     N = U.shape[0]
     m = input_count(cost)
     slope = 0.0
@@ -728,8 +745,9 @@ def _gradient_candidate(model, cost, x0, U, G, tau, x_ref, u_ref, obstacles, val
         model_project(model, U_alt[k])
         for j in range(m):
             slope += G[k, j] * (U_alt[k, j] - U[k, j])
-    value = rollout_cost(model, cost, x0, U_alt, x_ref, u_ref, obstacles, valid, X_alt)
-    return value, slope
+    bound = min(value + armijo * slope, cap)
+    return rollout_cost_within(model, cost, x0, U_alt, x_ref, u_ref, obstacles, valid, X_alt,
+                               bound), slope
 
 
 @kernel
@@ -826,16 +844,16 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
         trial = value
         for _attempt in range(LINE_SEARCH_STEPS):
             trial = ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid,
-                                work)
+                                work, value)
             counters[1] += 1.0
-            if not np.isfinite(trial):
+            if np.isnan(trial):
                 break
             predicted = -(alpha * dv1 + alpha * alpha * dv2)
             if trial < value and value - trial >= settings.armijo * predicted:
                 accepted = True
                 break
             alpha *= 0.5
-        if not np.isfinite(trial):
+        if np.isnan(trial):
             status = STATUS_NONFINITE
             break
         polished = False
@@ -844,9 +862,9 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
             # below the rounding of V a decrease cannot be seen: accept the full Newton
             # step if it halves the stationarity measure instead (end game)
             trial = ddp_forward(model, cost, x0, X, U, 1.0, x_ref, u_ref, obstacles, valid,
-                                work)
+                                work, value + ROUNDING * abs(value))
             counters[1] += 1.0
-            if np.isfinite(trial) and trial <= value + ROUNDING * abs(value):
+            if np.isfinite(trial):
                 costate_gradient(model, cost, work.X_trial, work.U_trial, x_ref, u_ref,
                                  obstacles, valid, work, work.G_trial)
                 trial_norm = projected_gradient_norm(model, work.U_trial, work.G_trial, scale,
@@ -855,16 +873,17 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
                     accepted = True
                     polished = True
         # safeguard: the spectral projected-gradient step, kept when it does better
-        alternative, slope = _gradient_candidate(model, cost, x0, U, G, tau, x_ref, u_ref,
-                                                 obstacles, valid, scale, work.U_alt,
-                                                 work.X_alt)
-        counters[1] += 1.0
-        if not np.isfinite(alternative):
-            status = STATUS_NONFINITE
-            break
-        gradient_step = (not polished and alternative < value
-                         and alternative <= value + settings.armijo * slope
-                         and (not accepted or alternative < trial))
+        gradient_step = False
+        if not polished:  # a polished step is kept whatever the gradient step does
+            alternative, slope = _gradient_candidate(
+                model, cost, x0, U, G, tau, x_ref, u_ref, obstacles, valid, scale, work.U_alt,
+                work.X_alt, value, settings.armijo, trial if accepted else value)
+            counters[1] += 1.0
+            if np.isnan(alternative):
+                status = STATUS_NONFINITE
+                break
+            # it must beat the accepted DDP trial, or else the current cost
+            gradient_step = alternative < (trial if accepted else value)
         if accepted or gradient_step:
             copy_into(work.U_prev, U)
             copy_into(work.G_prev, G)
