@@ -17,6 +17,7 @@ from numba import njit
 from evade._jit import kernel
 from evade.cost import CostWeights, build_cost
 from evade.course import make_course, reference_along, straight_route
+from evade.errors import ConfigError
 from evade.optim import (
     DDPSolver,
     GradientSolver,
@@ -25,7 +26,13 @@ from evade.optim import (
     input_scale,
     solve_trajectory,
 )
-from evade.optim.ddp import dynamics_expansion, input_qp, input_tangent, make_ddp_workspace
+from evade.optim.ddp import (
+    dynamics_curvature,
+    dynamics_expansion,
+    input_qp,
+    input_tangent,
+    make_ddp_workspace,
+)
 from evade.optim.kernels import projected_gradient_norm
 from evade.supervisor import EVASION_WEIGHTS, NORMAL_WEIGHTS
 from evade.vehicles.base import VehicleModel, register_planning_model
@@ -91,11 +98,63 @@ def test_sparse_expansion_equals_products_of_the_jacobians(speed):
         np.testing.assert_allclose(Hux, B.T @ V @ A, rtol=1e-12, atol=1e-12)
 
 
-def test_expansion_is_the_second_order_change_of_a_quadratic_through_the_step():
-    """Finite differences of q(f(x, u)) with q(y) = vx^T y + y^T V y / 2, up to f's own
-    curvature (the drag), which iLQR leaves out: checked where the drag is negligible."""
+def hessian_fd(f, z, h):
+    """Central second differences of the scalar ``f`` at ``z``."""
+    n = z.size
+    H = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            e, g = np.zeros(n), np.zeros(n)
+            e[i], g[j] = h, h
+            H[i, j] = (f(z + e + g) - f(z + e - g) - f(z - e + g) + f(z - e - g)) / (4 * h * h)
+    return H
+
+
+@pytest.mark.parametrize("speed", [0.5, 3.0, 14.0])
+def test_curvature_is_the_hessian_of_the_costate_weighted_step(speed):
+    """dynamics_curvature = d2(vx^T f)/d(x, u)2 by finite differences: only the drag's
+    horizontal-velocity block is non-zero."""
+    rng = np.random.default_rng(int(10 * speed) + 5)
+    for _ in range(3):
+        x, u = random_point(rng, speed)
+        vx = rng.normal(scale=50.0, size=9)
+        Hxx, Huu, Hux = dynamics_curvature(MODEL, x, u, vx)
+        fd = hessian_fd(lambda z, vx=vx: vx @ MODEL.step(z[:9], z[9:]),
+                        np.concatenate([x, u]), 1e-3)
+        size = np.abs(fd).max()
+        assert size > 1e-3  # the drag term is there to be checked
+        np.testing.assert_allclose(Hxx, fd[:9, :9], rtol=1e-4, atol=1e-4 * size)
+        np.testing.assert_allclose(Huu, fd[9:, 9:], atol=1e-4 * size)
+        np.testing.assert_allclose(Hux, fd[9:, :9], atol=1e-4 * size)
+        mask = np.zeros((9, 9), dtype=bool)
+        mask[3:5, 3:5] = True
+        assert np.all(Hxx[~mask] == 0.0) and np.all(Huu == 0.0) and np.all(Hux == 0.0)
+
+
+def test_curvature_is_left_out_at_rest_and_without_the_kernel():
+    rng = np.random.default_rng(2)
+    x, u = random_point(rng, 0.0)
+    assert not np.any(dynamics_curvature(MODEL, x, u, rng.normal(size=9))[0])
+    x, u = random_point(rng, 5.0)
+    assert np.any(dynamics_curvature(MODEL, x, u, rng.normal(size=9))[0])
+    for term in dynamics_curvature(BARE, x, u, rng.normal(size=9)):  # registers none
+        assert not np.any(term)
+
+
+def test_curvature_threshold_must_be_non_negative():
+    with pytest.raises(ConfigError) as error:
+        default_settings(curvature_below=-0.1)
+    assert error.value.field == "curvature_below"
+    assert default_settings().curvature_below == 0.5
+
+
+@pytest.mark.parametrize("speed", [3.0, 14.0])
+def test_expansion_is_the_second_order_change_of_a_quadratic_through_the_step(speed):
+    """Finite differences of q(f(x, u)) with q(y) = vx^T y + y^T V y / 2: the expansion
+    plus the curvature term weighted by q's gradient at f(x, u) (full DDP) is its exact
+    second-order change (the drag's curvature matters most at speed)."""
     rng = np.random.default_rng(7)
-    x, u = random_point(rng, 1e-3)
+    x, u = random_point(rng, speed)
     vx = rng.normal(size=9)
     V = rng.normal(size=(9, 9))
     V = V + V.T
@@ -104,12 +163,16 @@ def test_expansion_is_the_second_order_change_of_a_quadratic_through_the_step():
         y = MODEL.step(z, w)
         return vx @ y + 0.5 * y @ V @ y
 
-    gx, gu, Hxx, Huu, Hux = dynamics_expansion(MODEL, x, u, vx + V @ MODEL.step(x, u), V)
+    weight = vx + V @ MODEL.step(x, u)
+    gx, gu, Hxx, Huu, Hux = dynamics_expansion(MODEL, x, u, weight, V)
+    Hxx = Hxx + dynamics_curvature(MODEL, x, u, weight)[0]
     h = 1e-4
     for i in range(9):
         e = np.zeros(9)
         e[i] = h
         assert gx[i] == pytest.approx((q(x + e, u) - q(x - e, u)) / (2 * h), rel=1e-6, abs=1e-6)
+    fd = hessian_fd(lambda z: q(z, u), x, 1e-3)
+    np.testing.assert_allclose(Hxx, fd, rtol=1e-4, atol=1e-5 * np.abs(fd).max())
     h = 0.1  # f is affine in u, so q is quadratic in u: central differences are exact
     for j in range(4):
         e = np.zeros(4)

@@ -4,9 +4,17 @@ The problem is that of :mod:`evade.optim.kernels`: minimise ``V(U)`` of eq. (4)
 over inputs projected onto their admissible set (eq. 6). The method is the
 control-limited differential dynamic programming of Tassa, Mansard & Todorov
 (2014, "Control-limited differential dynamic programming", ICRA), with the
-dynamics linearised (iLQR: the second derivatives of f are left out, which for
-this model drops only the curvature of the quadratic drag) and the exact
-second derivatives of the cost (:mod:`evade.cost_second_order`).
+exact second derivatives of the cost (:mod:`evade.cost_second_order`) and the
+second derivatives of f (for this model only the curvature of the quadratic
+drag, the model's ``curvature`` kernel) once the solve is near a solution:
+
+* far from it (scaled projected-gradient norm at or above
+  ``settings.curvature_below``, default 0.5 of a maximum of 2) the dynamics are
+  linearised (iLQR, a Gauss-Newton-like model), whose steps were the better
+  ones there (the default was chosen by ``docs/scripts/ddp_curvature.py``);
+* near it the term ``V'_x . f_xx`` is added to ``Q_xx`` (full DDP: Newton's
+  method on V), so the end game converges quadratically instead of linearly
+  at a rate set by the drag's curvature.
 
 One iteration
 -------------
@@ -19,7 +27,8 @@ One iteration
    cost-to-go at step k+1 (``V_N`` = F's gradient and Hessian)::
 
        Q_x  = l_x + A^T V'_x         Q_u  = l_u + B^T V'_x
-       Q_xx = l_xx + A^T V'_xx A     Q_uu = l_uu + B^T V'_xx B    Q_ux = l_ux + B^T V'_xx A
+       Q_xx = l_xx + A^T V'_xx A [+ V'_x . f_xx]
+       Q_uu = l_uu + B^T V'_xx B [+ V'_x . f_uu]    Q_ux = l_ux + B^T V'_xx A [+ V'_x . f_ux]
 
    (the products come from the model's ``expansion`` kernel: sparse for the
    rotorcraft, dense from ``jacobians`` otherwise). The step ``k_k`` is the
@@ -124,7 +133,13 @@ from ..cost import (
     weight_arrays,
 )
 from ..cost_second_order import add_stage_hessian, hessian_terms, terminal_hessian
-from ..vehicles.base import model_expansion, model_project, model_step, model_tangent
+from ..vehicles.base import (
+    model_curvature,
+    model_expansion,
+    model_project,
+    model_step,
+    model_tangent,
+)
 from .kernels import (
     STATUS_CONVERGED,
     STATUS_LINE_SEARCH,
@@ -554,7 +569,8 @@ def _gains_and_value(k, constrained, n, m, Qx, Qu, Qxx, Qux, H, P, L, d, K, kff,
 
 
 @inline_kernel
-def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, shaped):
+def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, curvature,
+                   shaped):
     """:func:`ddp_backward` for one penalty form (``shaped``, a literal)."""
     N = U.shape[0]
     m = input_count(cost)
@@ -608,6 +624,8 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
     for k in range(N - 1, -1, -1):
         stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped)
         model_expansion(model, X[k], U[k], Vx, Vxx, gx, gu, Qxx, Quu, Qux, A, B, W)
+        if curvature:
+            model_curvature(model, X[k], U[k], Vx, Qxx, Quu, Qux)
         add_stage_hessian(terms, hills, buildings, q, r, X, U, obstacles, valid, k, Qxx, Quu,
                           Qux, shaped)
         for i in range(n):
@@ -638,20 +656,24 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
 
 # one kernel per penalty form, each inlining its pass once (module :mod:`evade.cost`)
 @kernel
-def _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
-    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, True)
+def _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, curvature):
+    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work,
+                          curvature, True)
 
 
 @kernel
-def _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
-    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, False)
+def _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, curvature):
+    return _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work,
+                          curvature, False)
 
 
 @kernel
-def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
+def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, curvature):
     """The backward pass: gains ``work.feedforward`` (N, m), ``work.feedback`` (N, m, n).
 
-    ``mu`` is the global regularisation (scaled inputs). Returns ``(finite, dV1,
+    ``mu`` is the global regularisation (scaled inputs), ``curvature`` (bool) whether
+    the dynamics' second-order term (the model's ``curvature`` kernel) is added to
+    ``Q_xx``, ``Q_uu``, ``Q_ux``. Returns ``(finite, dV1,
     dV2, shifted_steps, qp_iterations)``: the model of the change of V for a
     step ``alpha`` is ``alpha dV1 + alpha^2 dV2`` (negative: a decrease),
     ``shifted_steps`` how many steps needed a local shift, ``qp_iterations``
@@ -665,8 +687,10 @@ def ddp_backward(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work):
     is what is computed.
     """
     if is_shaped(cost):
-        return _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work)
-    return _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work)
+        return _backward_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work,
+                                curvature)
+    return _backward_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work,
+                            curvature)
 
 
 @inline_kernel
@@ -783,9 +807,10 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
     ``cost_tolerance`` (stop with ``STATUS_SMALL_DECREASE`` from the first
     iteration on, when the decrease the quadratic model predicts for a full
     step is at most ``cost_tolerance |V|``), ``time_budget`` [s], ``armijo``
-    (line-search acceptance ratio) and ``step_min``/``step_max`` (the
-    spectral step of the safeguard) are used; ``memory`` belongs to the
-    gradient method. Nothing is carried over from a previous solve: the
+    (line-search acceptance ratio), ``step_min``/``step_max`` (the
+    spectral step of the safeguard) and ``curvature_below`` (when the dynamics'
+    second-order term is used) are used; ``memory`` belongs to the gradient
+    method. Nothing is carried over from a previous solve: the
     regularisation starts at zero and the safeguard's step at 1.
     """
     start = monotonic_ns()
@@ -828,8 +853,9 @@ def solve_ddp(model, cost, settings, x0, x_ref, u_ref, obstacles, valid, U, work
         if settings.time_budget > 0.0 and (monotonic_ns() - start) * 1e-9 >= settings.time_budget:
             status = STATUS_TIME_BUDGET
             break
-        finite, dv1, dv2, shifted, qp_total = ddp_backward(model, cost, X, U, x_ref, u_ref,
-                                                           obstacles, valid, mu, work)
+        finite, dv1, dv2, shifted, qp_total = ddp_backward(
+            model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work,
+            pg_norm < settings.curvature_below)
         counters[0] += 1.0
         counters[2] += shifted
         counters[4] += qp_total
@@ -932,6 +958,11 @@ def _call_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
 
 
 @kernel
+def _call_curvature(params, x, u, vx, Hxx, Huu, Hux):
+    model_curvature(params, x, u, vx, Hxx, Huu, Hux)
+
+
+@kernel
 def _call_tangent(params, u, g, scale, P, C, w, z):
     return model_tangent(params, u, g, scale, P, C, w, z)
 
@@ -949,6 +980,17 @@ def dynamics_expansion(model, x, u, vx, Vxx):
     _call_expansion(model.params, *arrays, gx, gu, Hxx, Huu, Hux, np.empty((n, n)),
                     np.empty((n, m)), np.empty((n, n)))
     return gx, gu, Hxx, Huu, Hux
+
+
+def dynamics_curvature(model, x, u, vx):
+    """``(Hxx (n, n), Huu (m, m), Hux (m, n))``: the Hessian of ``vx^T f(x, u)``, the
+    second-order term the backward pass adds near a solution (the model's ``curvature``
+    kernel; zeros for a model without one). ``x`` (n,), ``u`` (m,), ``vx`` (n,)."""
+    n, m = model.n_states, model.n_inputs
+    Hxx, Huu, Hux = np.zeros((n, n)), np.zeros((m, m)), np.zeros((m, n))
+    _call_curvature(model.params, *[np.ascontiguousarray(a, dtype=np.float64)
+                                    for a in (x, u, vx)], Hxx, Huu, Hux)
+    return Hxx, Huu, Hux
 
 
 def input_tangent(model, u, g, scale=None):

@@ -88,6 +88,8 @@ class SolverSettings(NamedTuple):
     step_min: float
     step_max: float
     preconditioner: int = PRECONDITIONER_NONE  # gradient method: PRECONDITIONERS
+    curvature_below: float = 0.5  # DDP: scaled projected-gradient norm below which the
+    #   dynamics' second-order term is used (:mod:`evade.optim.ddp`)
 
 
 class Workspace(NamedTuple):

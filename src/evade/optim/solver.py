@@ -60,11 +60,13 @@ def default_settings(**changes) -> SolverSettings:
     ``preconditioner="none"`` (or ``"diagonal"``: the per-step diagonal metric of
     :func:`evade.optim.kernels.diagonal_metric`) (the last four: gradient method;
     DDP uses the Armijo constant as its line-search acceptance ratio and ignores the
-    preconditioner).
+    preconditioner), ``curvature_below=0.5`` (DDP: the scaled projected-gradient norm
+    below which the backward pass adds the dynamics' second-order term; 0 = never,
+    above 2 = always; :mod:`evade.optim.ddp`).
     """
     values = dict(max_iterations=60, tolerance=1e-3, cost_tolerance=1e-5, time_budget=0.010,
                   armijo=1e-4, memory=8, step_min=1e-8, step_max=1e3,
-                  preconditioner=PRECONDITIONER_NONE)
+                  preconditioner=PRECONDITIONER_NONE, curvature_below=0.5)
     unknown = set(changes) - set(values)
     if unknown:
         raise ConfigError(sorted(unknown)[0], "unknown solver setting")
@@ -86,7 +88,7 @@ def default_settings(**changes) -> SolverSettings:
             raise ConfigError(name, f"must be an integer, got {value!r}")
         values[name] = int(value)
     for name in ("tolerance", "cost_tolerance", "time_budget", "armijo", "step_min",
-                 "step_max"):
+                 "step_max", "curvature_below"):
         values[name] = real_number(name, values[name])
         if not np.isfinite(values[name]):
             raise ConfigError(name, "must be finite")
@@ -98,6 +100,8 @@ def default_settings(**changes) -> SolverSettings:
         raise ConfigError("cost_tolerance", "must be >= 0")
     if not 1 <= values["memory"] <= 16:
         raise ConfigError("memory", "must be between 1 and 16")
+    if not values["curvature_below"] >= 0:
+        raise ConfigError("curvature_below", "must be >= 0")
     if not 0 < values["armijo"] < 1:
         raise ConfigError("armijo", "must be in (0, 1)")
     if not 0 < values["step_min"] <= values["step_max"]:

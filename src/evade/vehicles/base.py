@@ -41,6 +41,14 @@ Planning-model kernels (discrete time, one MPC sample ``dt`` per step):
     ``gx = A^T vx``, ``gu = B^T vx``, ``Hxx = A^T Vxx A`` (n, n),
     ``Huu = B^T Vxx B`` (m, m), ``Hux = B^T Vxx A`` (m, n); ``W`` (n, n) is
     scratch. Without it the solver forms them from ``jacobians`` (dense).
+``curvature(p, x, u, vx, Hxx, Huu, Hux)`` (optional)
+    The second-order term of the dynamics: add ``sum_i vx_i d2f_i`` (the
+    Hessian of ``vx^T f(x, u)``) to ``Hxx`` (n, n), ``Huu`` (m, m) and
+    ``Hux`` (m, n), in place. The second-order solver adds it near a solution
+    (Newton's method on V, quadratic convergence); without it, or far from a
+    solution, it leaves it out (iLQR, a Gauss-Newton-like model: linear
+    convergence at a rate set by f's curvature). A model affine in ``x`` and
+    ``u`` has none.
 ``tangent(p, u, g, P, C)`` (optional)
     The constraints of eq. (6) active at an admissible ``u`` (m,) for the
     gradient ``g`` (m,) of an objective: ``P`` (m, m) the orthogonal projector
@@ -84,8 +92,8 @@ _DERIVATIVE_KERNELS: dict[type, dict] = {}
 
 
 def register_planning_model(params_class, *, step, jacobians, project, vjp=None,
-                            track_velocity=None, expansion=None, tangent=None,
-                            add_horizontal_accel=None):
+                            track_velocity=None, expansion=None, curvature=None,
+                            tangent=None, add_horizontal_accel=None):
     """Register the compiled kernels of a planning model (see module docstring).
 
     Parameters
@@ -96,6 +104,8 @@ def register_planning_model(params_class, *, step, jacobians, project, vjp=None,
     track_velocity : optional numba njit function, velocity tracking (module docstring)
     expansion : optional numba njit function, the backward-pass products of the
         second-order solver (module docstring)
+    curvature : optional numba njit function, the second-order term of the dynamics
+        (module docstring)
     tangent : optional numba njit function, the active input constraints (module docstring)
     add_horizontal_accel : optional numba njit function, a horizontal acceleration demand
         as inputs (module docstring)
@@ -103,7 +113,8 @@ def register_planning_model(params_class, *, step, jacobians, project, vjp=None,
     _check_params_class(params_class)
     _PLANNING_KERNELS[params_class] = {"step": step, "jacobians": jacobians, "project": project,
                                        "vjp": vjp, "track_velocity": track_velocity,
-                                       "expansion": expansion, "tangent": tangent,
+                                       "expansion": expansion, "curvature": curvature,
+                                       "tangent": tangent,
                                        "add_horizontal_accel": add_horizontal_accel}
 
 
@@ -314,6 +325,28 @@ def _resolve_expansion(params, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, A, B, W):
                     acc += B[i, j] * row
                 Huu[j, b] = acc
     return dense
+
+
+def model_curvature(params, x, u, vx, Hxx, Huu, Hux):
+    """Add the second-order term of the dynamics, ``curvature`` (compiled code only;
+    nothing when the model registered none)."""
+    _only_compiled("model_curvature")
+
+
+@overload(model_curvature, inline="always")
+def _resolve_curvature(params, x, u, vx, Hxx, Huu, Hux):
+    kernels = _kernels_of(_PLANNING_KERNELS, params)
+    if kernels is None:
+        return None
+    curvature = kernels.get("curvature")
+    if curvature is not None:
+        def implementation(params, x, u, vx, Hxx, Huu, Hux):
+            curvature(params, x, u, vx, Hxx, Huu, Hux)
+        return implementation
+
+    def none(params, x, u, vx, Hxx, Huu, Hux):
+        pass
+    return none
 
 
 def model_tangent(params, u, g, scale, P, C, w, z):

@@ -218,6 +218,33 @@ def rotorcraft_expansion(p, x, u, vx, Vxx, gx, gu, Hxx, Huu, Hux, W):
 
 
 @inline_kernel
+def rotorcraft_curvature(p, x, u, vx, Hxx, Huu, Hux):
+    """Add the Hessian of ``vx^T f`` to ``Hxx`` (registry kernel ``curvature``): only the
+    drag ``-k |v_h| v_h`` (``k = dt c_d``) is not affine, so only the horizontal-velocity
+    block (states 3, 4) changes; ``Huu`` and ``Hux`` have no term."""
+    vxv = x[3]
+    vyv = x[4]
+    speed = np.sqrt(vxv * vxv + vyv * vyv)
+    if speed <= 1e-12:
+        return  # |v| v is twice differentiable at 0 only along rays: leave the term out
+    inv = 1.0 / speed
+    inv3 = inv * inv * inv
+    k = p.dt * p.drag
+    # d2(|v| v_x)/dv2 = (3 vx / s - vx^3 / s^3, vy / s - vx^2 vy / s^3; ., vx / s - vx vy^2 / s^3)
+    # and the same for |v| v_y with x and y exchanged
+    sxx = vx[3] * (3.0 * vxv * inv - vxv * vxv * vxv * inv3) + \
+        vx[4] * (vyv * inv - vyv * vxv * vxv * inv3)
+    sxy = vx[3] * (vyv * inv - vxv * vxv * vyv * inv3) + \
+        vx[4] * (vxv * inv - vyv * vyv * vxv * inv3)
+    syy = vx[3] * (vxv * inv - vxv * vyv * vyv * inv3) + \
+        vx[4] * (3.0 * vyv * inv - vyv * vyv * vyv * inv3)
+    Hxx[3, 3] -= k * sxx
+    Hxx[3, 4] -= k * sxy
+    Hxx[4, 3] -= k * sxy
+    Hxx[4, 4] -= k * syy
+
+
+@inline_kernel
 def rotorcraft_tangent(p, u, g, P, C):
     """Active constraints of eq. (6) at ``u`` for the gradient ``g`` (registry kernel ``tangent``).
 
@@ -277,6 +304,7 @@ register_planning_model(
     vjp=rotorcraft_vjp,
     track_velocity=rotorcraft_track_velocity,
     expansion=rotorcraft_expansion,
+    curvature=rotorcraft_curvature,
     tangent=rotorcraft_tangent,
 )
 
