@@ -493,3 +493,33 @@ def test_warm_start_shift_and_kept_inputs():
     assert warm.status_name == "converged"
     assert warm.iterations < cold.iterations
     assert warm.cost == pytest.approx(cold.cost, rel=1e-7)
+
+
+def test_a_trial_rollout_stops_once_it_exceeds_its_bound():
+    """ddp_forward with zero gains rolls out ``U`` itself: the same V as the problem's own
+    rollout below the bound, bit for bit, and ``inf`` (a rejected trial) once the running
+    cost is past it; a NaN met before that stays NaN."""
+    from evade.optim.ddp import ddp_forward
+    from evade.optim.kernels import rollout_cost
+
+    problem, x0 = encounter(horizon=40)
+    U = np.ascontiguousarray(problem.u_ref)
+    work = make_ddp_workspace(9, 4, 40, SCALE)  # zero feedforward and feedback
+    X = np.empty((41, 9))  # the nominal trajectory the gains act on
+    args = (problem.x_ref, problem.u_ref, problem.obstacles, problem.valid)
+    value = rollout_cost(MODEL.params, problem.cost, x0, U, *args, X)
+    assert value == problem.cost_of(x0, U)
+    assert ddp_forward(MODEL.params, problem.cost, x0, X, U, 1.0, *args, work,
+                       np.inf) == value
+    assert ddp_forward(MODEL.params, problem.cost, x0, X, U, 1.0, *args, work,
+                       value) == value  # at the bound is not past it
+    assert ddp_forward(MODEL.params, problem.cost, x0, X, U, 1.0, *args, work,
+                       0.999 * value) == np.inf
+    work.U_trial[:] = 0.0
+    assert ddp_forward(MODEL.params, problem.cost, x0, X, U, 1.0, *args, work,
+                       1e-9) == np.inf  # past it at the first step: stops there
+    assert np.all(work.U_trial[0] == U[0]) and np.all(work.U_trial[1:] == 0.0)
+    bad = problem.obstacles.copy()
+    bad[0, 5, 0] = np.nan
+    assert np.isnan(ddp_forward(MODEL.params, problem.cost, x0, X, U, 1.0, problem.x_ref,
+                                problem.u_ref, bad, problem.valid, work, value))

@@ -743,7 +743,7 @@ def ddp_forward(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, wo
     ``work.U_trial``; return its cost V, or ``inf`` as soon as the running sum exceeds
     ``bound`` (every term of eq. (5) is non-negative, so a trial that must beat ``bound``
     is rejected without the rest of the rollout; the trajectory is then incomplete).
-    NaN is returned as NaN."""
+    A NaN met before the bound is passed is returned as NaN."""
     if is_shaped(cost):
         return _forward_shaped(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid,
                                work, bound)
@@ -758,8 +758,8 @@ def _gradient_candidate(model, cost, x0, U, G, tau, x_ref, u_ref, obstacles, val
     first-order method, rolled out into ``X_alt``; returns ``(V, G^T (U_alt - U))``.
 
     ``V`` is ``inf`` once the rollout is known to fail the Armijo test from the cost
-    ``value``, ``V <= value + armijo G^T (U_alt - U)``, or to exceed ``cap``; NaN stays
-    NaN."""
+    ``value``, ``V <= value + armijo G^T (U_alt - U)``, or to exceed ``cap``; a NaN met
+    before that stays NaN."""
     N = U.shape[0]
     m = input_count(cost)
     slope = 0.0

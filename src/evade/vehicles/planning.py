@@ -226,7 +226,7 @@ def rotorcraft_curvature(p, x, u, vx, Hxx, Huu, Hux):
     vyv = x[4]
     speed = np.sqrt(vxv * vxv + vyv * vyv)
     if speed <= 1e-12:
-        return  # |v| v is twice differentiable at 0 only along rays: leave the term out
+        return  # at rest the second derivative of |v| v depends on the direction: none
     inv = 1.0 / speed
     inv3 = inv * inv * inv
     k = p.dt * p.drag
