@@ -99,8 +99,27 @@ def test_targets_compare_the_measured_figures_with_item_4():
     assert targets["evasion_p99_ms_N100"]["met"] == {"gradient": True, "ddp": False}
     assert targets["closed_loop_cost_gap_pct"]["met"] == {"gradient": True, "ddp": False}
     assert targets["closed_loop_cost_gap_pct"]["met_all"] is False
+    assert targets["one_configuration_meets_all"]["measured"] == []
+    assert targets["one_configuration_meets_all"]["met_any"] is False
     for entry in targets.values():
         assert entry["target"]  # each states what it asks
+
+
+def test_one_configuration_meeting_every_target_is_named():
+    speedups = {f"N={N}": {f"{s}_{start}": {"speedup_median": v}
+                           for s, v in (("gradient", 20.0), ("ddp", 120.0))
+                           for start in ("cold", "warm")} for N in (100, 400)}
+    exponents = {"gradient": {"cold": {"time_ms": {"vs_N_per_B_from_N100": {"1": 2.1}}}},
+                 "ddp": {"cold": {"time_ms": {"vs_N_per_B_from_N100": {"1": 1.1}}}}}
+    results = {"cases": {"a": _case(0.5, 0.9, 0.05, 0.05)},
+               "speedup_equal_accuracy": speedups, "scaling": {"exponents": exponents}}
+    targets = bench.benchmark_targets(results)
+    assert targets["one_configuration_meets_all"]["measured"] == ["ddp"]
+    assert targets["one_configuration_meets_all"]["met"] == {"gradient": False, "ddp": True}
+    assert targets["one_configuration_meets_all"]["met_any"] is True
+    # one target missed by a hair, and no configuration meets all
+    results["cases"]["a"] = _case(0.5, 1.01, 0.05, 0.05)
+    assert bench.benchmark_targets(results)["one_configuration_meets_all"]["met_any"] is False
 
 
 def test_targets_without_the_solver_benchmark_are_not_measured():

@@ -9,7 +9,8 @@ CasADi + IPOPT started from the same warm start, and reports IPOPT's time, the
 speed-up on those same problems (median IPOPT time over the median of our solve
 times at the sampled steps, three quarters of which are EVASION steps) and the
 cost gap ``(sum V_gradient / sum V_ipopt - 1)`` in percent.
-Each case is flown with each solver (``planner.solver`` = gradient, ddp): the
+Each case is flown with each configuration of ``SOLVER_CONFIGS`` (``planner.solver`` =
+gradient, ddp, auto; the gradient method also with its diagonal preconditioner): the
 per-solver keys give the solve times on EVASION steps only (median and p99) and the
 closed-loop plans' cost gap to IPOPT on the same problems.
 
@@ -204,7 +205,8 @@ def benchmark_targets(results: dict) -> dict:
 
     ``results`` holds ``cases`` (:func:`closed_loop_case`) and, when IPOPT ran,
     ``speedup_equal_accuracy`` and ``scaling`` (:func:`run_solver_benchmark`). ``met``
-    is per solver; ``met_any`` tells whether the project meets it with one of them.
+    is per solver; ``met_any`` tells whether the project meets it with one of them, and
+    ``one_configuration_meets_all`` lists the configurations that meet every target.
     A target that was not measured has ``met`` None.
     """
     cases = results["cases"]
@@ -250,6 +252,12 @@ def benchmark_targets(results: dict) -> dict:
                   "same problems (sum of our costs over the sum of IPOPT's, every case)",
         "measured": gaps, "max_per_solve": worst, "met": met,
         "met_all": all(met.values())}
+    # one setting for everything: the configurations that meet every target above
+    meeting = [solver for solver in solvers
+               if all(target["met"].get(solver) is True for target in targets.values())]
+    targets["one_configuration_meets_all"] = {
+        "target": "one configuration meets every target above", "measured": meeting,
+        "met": {solver: solver in meeting for solver in solvers}, "met_any": bool(meeting)}
     return targets
 
 

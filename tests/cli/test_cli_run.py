@@ -165,6 +165,25 @@ def test_user_toml_scenario_collision_is_a_result(tmp_path):
     assert json.loads((out / "metrics.json").read_text())["config"]["seed"] == 3
 
 
+def test_run_reports_the_method_auto_chose(tmp_path):
+    """``solver = "auto"`` is resolved by the horizon; the run says which method flew."""
+    path = tmp_path / "auto.toml"
+    path.write_text('name = "auto"\nduration_s = 3.0\n[planner]\nsolver = "auto"\n'
+                    "[[bogeys]]\nspeed = 8.0\n")
+    result = runner.invoke(app, ["run", str(path), "--json", "--out", str(tmp_path / "out"),
+                                 "--no-figure", "--no-plans", "--no-oracle"])
+    assert result.exit_code == 0, result.stderr
+    solver = json.loads(result.stdout)["solver"]
+    assert solver == {"setting": "auto", "method": "gradient", "preconditioner": "diagonal",
+                      "horizon": 100}
+    assert "gradient, diagonal (auto, N = 100)" in result.stderr
+    path.write_text(path.read_text().replace('solver = "auto"',
+                                             'solver = "auto"\npreconditioner = "diagonal"'))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "bad")])
+    assert result.exit_code == 2
+    assert "planner.preconditioner" in result.stderr and "Traceback" not in result.stderr
+
+
 def test_run_judges_two_bogeys_against_the_sequential_oracle(tmp_path):
     """With two bogeys, ``evade run`` prints the oracle of :func:`sequential_escape_oracle`."""
     path = tmp_path / "two.toml"

@@ -35,7 +35,7 @@ def test_a_small_grid_runs_and_reports_converged_solves():
     rows, ipopt_rows = benchmark.scaling_table(MODEL, (25, 50), (1, 2), repeats=1, ipopt=False)
     assert ipopt_rows == []
     configurations = len(benchmark.SOLVER_NAMES)
-    assert set(benchmark.SOLVER_NAMES) == {"gradient", "ddp", "gradient_diagonal"}
+    assert set(benchmark.SOLVER_NAMES) == {"gradient", "ddp", "gradient_diagonal", "auto"}
     assert len(rows) == 2 * 2 * configurations * 2  # N x B x configuration x start
     for row in rows:
         assert row["converged"], row

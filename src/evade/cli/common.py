@@ -181,6 +181,13 @@ def metrics_table(name: str, metrics: dict) -> Table:
                              f"{fmt(m.get('evasion_time_s'), 's', 1)}")
     table.add_row("tie-breaks", str(m.get("tie_breaks")))
     table.add_row("control effort", fmt(m.get("control_effort"), "m²/s³", 1))
+    solver = m.get("solver")
+    if isinstance(solver, dict):
+        chosen = solver["method"] + (", diagonal" if solver["preconditioner"] == "diagonal"
+                                     else "")
+        if solver["setting"] == "auto":  # what auto chose at this horizon
+            chosen += f" (auto, N = {solver['horizon']})"
+        table.add_row("solver", chosen)
     table.add_row("solve time median / p95 / max",
                   f"{fmt(m.get('solve_ms_median'))} / {fmt(m.get('solve_ms_p95'))} / "
                   f"{fmt(m.get('solve_ms_max'))} ms")

@@ -104,7 +104,13 @@ def run(
         from ..campaign.replay import export_daa
 
         files["daa"] = str(export_daa(result, daa))
+    from ..optim.solver import resolve_solver
+
+    method, preconditioner = resolve_solver(spec.planner.solver, spec.planner.preconditioner,
+                                            spec.planner.horizon)
     report = {"scenario": spec.name, **result.metrics.to_dict(),
+              "solver": {"setting": spec.planner.solver, "method": method,
+                         "preconditioner": preconditioner, "horizon": spec.planner.horizon},
               "output_dir": str(folder), "files": files}
     if oracle and spec.avoidance and spec.bogeys and not spec.hosts:
         from ..campaign.daa_metrics import oracle_verdict

@@ -24,6 +24,7 @@ from .solver import (
     default_settings,
     input_scale,
     make_solver,
+    resolve_solver,
     solve_trajectory,
 )
 
@@ -48,6 +49,7 @@ __all__ = [
     "input_scale",
     "make_ddp_workspace",
     "make_solver",
+    "resolve_solver",
     "solve_ddp",
     "solve_projected_gradient",
     "solve_trajectory",

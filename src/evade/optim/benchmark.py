@@ -27,10 +27,10 @@ on), started from the cold solution shifted by one step, as the closed loop does
 gets the same warm start.
 
 **Grid.** N in {25, 50, 100, 200, 400, 800} x B in {1, 2, 4, 8, 16, 32} for each
-configuration of ``SOLVER_CONFIGS`` (the two solvers, and the gradient method with its
-diagonal preconditioner; ``quick``: N in {25, 100, 400}, B in {1, 4}). IPOPT is
-sampled: the N row at B = 1 and the B column at N = 100 (its NLP build alone takes
-seconds at N B >= 3200).
+configuration of ``SOLVER_CONFIGS`` (the two solvers, the gradient method with its
+diagonal preconditioner, and ``auto``, which runs one of those by the horizon;
+``quick``: N in {25, 100, 400}, B in {1, 4}). IPOPT is sampled: the N row at B = 1
+and the B column at N = 100 (its NLP build alone takes seconds at N B >= 3200).
 
 **Fits.** Growth exponents by log-log least squares over the converged cells: time,
 iterations and time per iteration against N (per B) and against B (per N).

@@ -1,10 +1,11 @@
 """Python front door of the optimiser: the problem, the result, the solvers.
 
-``solve_trajectory(problem, x0, solver="gradient" | "ddp")`` is the one-call
+``solve_trajectory(problem, x0, solver="gradient" | "ddp" | "auto")`` is the one-call
 form; :class:`GradientSolver` (the paper's costate gradient method) and
 :class:`DDPSolver` (control-limited iLQR, :mod:`evade.optim.ddp`) keep their
 workspace and the warm start between calls (the closed loop uses the compiled
-kernels directly, with the same workspace layouts).
+kernels directly, with the same workspace layouts). ``"auto"`` is not a third
+method: :func:`resolve_solver` picks one of the two by the horizon.
 
 Every argument is checked here, before any compiled code runs: a wrong type,
 shape, dtype or a non-finite value raises :class:`~evade.errors.ConfigError`
@@ -38,14 +39,38 @@ from .kernels import (
     solve_projected_gradient,
 )
 
-SOLVERS = ("gradient", "ddp")
+SOLVERS = ("gradient", "ddp", "auto")
 SOLVER_CONFIGS = {
     "gradient": ("gradient", "none"),
     "ddp": ("ddp", "none"),
     "gradient_diagonal": ("gradient", "diagonal"),
+    "auto": ("auto", "none"),
 }
 """The configurations the benchmarks compare: name -> (``planner.solver``,
 ``planner.preconditioner``)."""
+
+AUTO_DDP_FROM = 140
+"""Horizon N [steps] from which ``solver="auto"`` picks ddp; below it, the gradient method
+with the diagonal preconditioner. Measured crossover of their converged cold solves on
+the benchmark's problems (README, "One setting for every horizon";
+``docs/scripts/auto_crossover.py``): in two runs, the gradient method was the faster on
+6 of 11 problems at N = 125, and ddp on 9 and 7 of 11 at N = 150."""
+
+
+def resolve_solver(solver: str, preconditioner: str, horizon: int) -> tuple[str, str]:
+    """The method and the preconditioner that ``solver`` names at ``horizon`` [steps].
+
+    ``"gradient"`` and ``"ddp"`` are returned as given; ``"auto"`` is
+    ``("gradient", "diagonal")`` for ``horizon < AUTO_DDP_FROM`` and ``("ddp", "none")``
+    from it on (``preconditioner`` must then be ``"none"``: auto chooses it).
+    """
+    if solver not in SOLVERS:
+        raise ConfigError("solver", f"must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if solver != "auto":
+        return solver, preconditioner
+    if preconditioner != "none":
+        raise ConfigError("preconditioner", "must be none with solver auto, which chooses it")
+    return ("gradient", "diagonal") if horizon < AUTO_DDP_FROM else ("ddp", "none")
 
 
 def default_settings(**changes) -> SolverSettings:
@@ -483,7 +508,15 @@ def input_groups(model) -> np.ndarray:
 
 def make_solver(model, horizon: int, settings: SolverSettings | None = None,
                 solver: str = "gradient") -> _Solver:
-    """A :class:`GradientSolver` or a :class:`DDPSolver` by name ("gradient" | "ddp")."""
+    """A :class:`GradientSolver` or a :class:`DDPSolver` by name ("gradient" | "ddp"), or
+    the one "auto" picks at ``horizon`` (:func:`resolve_solver`; with the gradient method
+    it sets ``settings.preconditioner`` to the diagonal one)."""
+    if solver == "auto":
+        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral):
+            raise ConfigError("horizon", f"must be an integer, got {horizon!r}")
+        solver, preconditioner = resolve_solver("auto", "none", int(horizon))
+        settings = _checked_settings(settings)._replace(
+            preconditioner=PRECONDITIONERS[preconditioner])
     if solver == "gradient":
         return GradientSolver(model, horizon, settings)
     if solver == "ddp":
@@ -496,8 +529,9 @@ def solve_trajectory(problem: OptimalControlProblem, x0, u0=None,
                      solver: str = "gradient") -> PlanResult:
     """Solve ``problem`` from ``x0`` (n,) once (cold start at zero inputs unless ``u0`` (N, m)).
 
-    ``solver``: "gradient" (the costate projected-gradient method) or "ddp"
-    (control-limited iLQR); both return a :class:`PlanResult`.
+    ``solver``: "gradient" (the costate projected-gradient method), "ddp"
+    (control-limited iLQR) or "auto" (one of them by the horizon, :func:`resolve_solver`);
+    each returns a :class:`PlanResult`, whose ``solver`` names the method that ran.
     """
     if solver not in SOLVERS:
         raise ConfigError("solver", f"must be one of {', '.join(SOLVERS)}, got {solver!r}")

@@ -321,7 +321,10 @@ class PlannerSpec(_Strict):
     cost_tolerance: NonNegative = 1e-5
     time_budget_ms: NonNegative = 10.0
     horizontal_only: Flag = False  # evade in the horizontal plane only (the flight test)
-    solver: Literal["gradient", "ddp"] = "gradient"  # the paper's costate method, or DDP
+    # the paper's costate method, DDP, or one of them by the horizon (the gradient method
+    # with the diagonal preconditioner below evade.optim.solver.AUTO_DDP_FROM steps, DDP
+    # from it on)
+    solver: Literal["gradient", "ddp", "auto"] = "gradient"
     # the gradient method's metric: the scaled inputs, or a per-step diagonal (the
     # condensed curvature of eq. (5)'s quadratic terms; evade.optim.kernels.diagonal_metric);
     # null (``--set planner.preconditioner=none`` parses to it) is "none"
@@ -342,9 +345,12 @@ class PlannerSpec(_Strict):
 
     @model_validator(mode="after")
     def _preconditioner_of_the_gradient_method(self):
-        if self.preconditioner != "none" and self.solver != "gradient":
+        if self.preconditioner != "none" and self.solver == "ddp":
             raise ValueError("preconditioner: applies to the gradient solver only (planner."
                              f"solver is {self.solver!r})")
+        if self.preconditioner != "none" and self.solver == "auto":
+            raise ValueError("preconditioner: must be none with planner.solver auto, which "
+                             "chooses it")
         return self
 
 

@@ -14,7 +14,7 @@ from ..course import load_track, make_course, straight_route, track_course
 from ..errors import ConfigError
 from ..frames import heading_from_compass_deg
 from ..optim.kernels import STATUS_TIME_BUDGET, make_workspace
-from ..optim.solver import default_settings, input_groups, input_scale
+from ..optim.solver import default_settings, input_groups, input_scale, resolve_solver
 from ..prediction import PREDICT_EQ9, PREDICT_KALMAN
 from ..profiles import resolve as resolve_profile
 from ..sensing import sensor_profile
@@ -465,7 +465,8 @@ def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
                               tolerance=planner.tolerance,
                               cost_tolerance=planner.cost_tolerance,
                               time_budget=planner.time_budget_ms * 1e-3,
-                              preconditioner=planner.preconditioner)
+                              preconditioner=resolve_solver(
+                                  planner.solver, planner.preconditioner, N)[1])
     H, B = len(host_specs), len(scenario.bogeys)
     I = H - 1 + B
     vehicles, guidances, strategies, hosts, all_costs = [], [], [], [], []

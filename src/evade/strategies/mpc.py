@@ -36,7 +36,7 @@ from ..optim.kernels import (
     rollout_cost_within,
     solve_projected_gradient,
 )
-from ..optim.solver import input_scale
+from ..optim.solver import input_scale, resolve_solver
 from ..supervisor import (
     FULL_AUTHORITY,
     MODE_EVASION,
@@ -224,7 +224,9 @@ def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
 
 
 def _solver(setup: StrategySetup) -> str:
-    return getattr(setup.scenario.planner, "solver", "gradient")
+    """The method the planner runs: "gradient" or "ddp" ("auto" resolved by the horizon)."""
+    return resolve_solver(getattr(setup.scenario.planner, "solver", "gradient"), "none",
+                          setup.horizon)[0]
 
 
 def _build(setup: StrategySetup) -> MpcParams:
