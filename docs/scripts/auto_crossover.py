@@ -3,8 +3,9 @@ against ddp, over the horizon N.
 
 For each N in 50-200, eleven EVASION problems of ``evade bench``: its five equal-accuracy
 encounters (1-3 bogeys) and the scaling grid's problem at each B in {1, 2, 4, 8, 16, 32};
-cold start, converged to the scaled projected-gradient norm 1e-6, best of 5 solves (a
-solve over 0.2 s timed once, a cap of 2 s). Run it with nothing else running:
+cold start, converged to the scaled projected-gradient norm 1e-6, best of 5 solves (the
+benchmark's own timing, ``evade.optim.benchmark._solve``: a solve over 1 s timed once;
+a cap of 2 s). Run it with nothing else running:
 
     PYTHONPATH=src python docs/scripts/auto_crossover.py
 
@@ -15,7 +16,6 @@ gradient method did not converge). ``evade.optim.solver.AUTO_DDP_FROM`` is set f
 import numpy as np
 
 from evade.optim import benchmark as bm
-from evade.optim.solver import make_solver
 from evade.vehicles.planning import RotorcraftPlanningModel
 
 model = RotorcraftPlanningModel(dt=0.04)
@@ -30,15 +30,8 @@ for N in (50, 75, 100, 125, 150, 175, 200):
     for B, seed in cases:
         problem, x0 = bm.evasion_problem(model, N, B, seed)
         for name in names:
-            solver, settings = bm.converged_settings(name, 2.0)
-            times = []
-            for _ in range(5):
-                result = make_solver(model, N, settings, solver).solve(problem, x0,
-                                                                       problem.u_ref)
-                times.append(result.solve_time)
-                if result.solve_time > 0.2:
-                    break
-            found[name].append((1e3 * min(times), result.status_name == "converged"))
+            result, seconds = bm._solve(model, problem, x0, problem.u_ref, name, 5, 2.0)
+            found[name].append((1e3 * seconds, result.status_name == "converged"))
     line = f"N={N:4d}"
     for name in names:
         times = [time for time, _ in found[name]]
