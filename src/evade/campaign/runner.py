@@ -647,7 +647,6 @@ def bench_campaign(n: int = 200, seed: int = 2026, *, workers: int | None = None
         "steps_per_cpu_s_on": paired.get("steps_per_cpu_s", {}).get("_on"),
         "steps_per_cpu_s_off": paired.get("steps_per_cpu_s", {}).get("_off"),
     }
-    results["target_encounter_steps_per_s"] = 30000
     results["encounter_steps_per_s"] = results["cases"]["equipped"]["encounter_steps_per_s"]
     results["total_steps_per_s"] = results["cases"]["paired"]["total_steps_per_s"]
     steps = results["cases"]["equipped"]["steps_on"]
