@@ -184,6 +184,22 @@ def test_run_reports_the_method_auto_chose(tmp_path):
     assert "planner.preconditioner" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_run_set_changes_the_flown_scenario(tmp_path):
+    """``--set`` applies after ``--profile`` and is what flies (and what metrics.json records)."""
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", "head-on", "--profile", "paper", "--json", "--out",
+                                 str(out), "--no-figure", "--no-oracle",
+                                 "--set", "bogeys.0.speed=7.5", "--set", "planner.horizon=40",
+                                 "--set", "duration_s=2.0"])
+    assert result.exit_code == 0, result.stderr
+    config = json.loads((out / "metrics.json").read_text())["config"]
+    assert config["profile"] == "paper"
+    assert config["bogeys"][0]["speed"] == 7.5
+    assert config["planner"]["horizon"] == 40
+    assert json.loads(result.stdout)["solver"]["horizon"] == 40
+    assert pq.read_table(out / "timeseries.parquet").column("time_s").to_pylist()[-1] <= 2.0 + 1e-9
+
+
 def test_run_judges_two_bogeys_against_the_sequential_oracle(tmp_path):
     """With two bogeys, ``evade run`` prints the oracle of :func:`sequential_escape_oracle`."""
     path = tmp_path / "two.toml"
@@ -259,6 +275,12 @@ def test_toml_syntax_error_says_toml(tmp_path):
     (["run", "no-such-scenario"], "scenario: unknown scenario 'no-such-scenario'"),
     (["run", "missing.toml"], "missing.toml: file not found"),
     (["run", "head-on", "--seed", "-1"], "seed"),
+    (["run", "head-on", "--set", "planner.horizon=0"], "--set planner.horizon"),
+    (["run", "head-on", "--set", "bogeys.3.speed=5"], "--set bogeys.3.speed: index 3"),
+    (["run", "head-on", "--set", "nosuch.key=1"], "--set nosuch.key: unknown scenario field"),
+    (["run", "head-on", "--set", "bogeys.0.speed=2,5"], "one value per key in a run"),
+    (["run", "head-on", "--set", "sensor.profile=radar"], "--set sensor.profile"),
+    (["run", "head-on", "--set", "planner.horizon"], "--set: expected KEY="),
 ])
 def test_bad_arguments_are_one_line(tmp_path, monkeypatch, args, field):
     monkeypatch.chdir(tmp_path)

@@ -28,6 +28,7 @@ from .common import (
     reported,
     resolve_scenario,
     safe_name,
+    set_changes,
 )
 
 SENSORS = ("laser", "vision")
@@ -194,7 +195,7 @@ def campaign(
     if model is not None:
         source = model_source_option(ctx, model, profile, sensor, out)
     distribution = named_distribution(distribution_name, sensor)
-    changes = campaign_changes(assignments)
+    changes = set_changes(assignments, "a campaign")
     if changes:
         source = changed_source(source, distribution, profile, changes, seed)
     with OutputLock(out):  # held across the results, the aggregates and the figures
@@ -240,28 +241,6 @@ def campaign(
     if as_json:
         sys.stdout.write(dumps(agg) + "\n")
         sys.stdout.flush()
-
-def campaign_changes(assignments: list[str] | None) -> dict:
-    """``--set KEY=VALUE`` options as ``{dotted key: value}`` (one value per key).
-
-    Raises
-    ------
-    ConfigError
-        A malformed assignment, a key given twice, or more than one value (field ``--set``).
-    """
-    from ..campaign.sweep import parse_assignment
-
-    changes: dict = {}
-    for text in assignments or ():
-        key, values = parse_assignment(text)
-        if len(values) != 1:
-            raise ConfigError("--set", f"{key}: one value per key in a campaign (evade sweep "
-                                       "flies a grid of values)")
-        if key in changes:
-            raise ConfigError("--set", f"{key} given twice")
-        changes[key] = values[0]
-    return changes
-
 
 def changed_source(source, distribution, profile: str, changes: dict, seed: int):
     """The campaign's encounter source with ``changes`` applied to every encounter,

@@ -124,6 +124,30 @@ def resolve_scenario(spec: str):
     return builtin_scenario(spec)  # raises ConfigError naming the unknown scenario
 
 
+def set_changes(assignments: list[str] | None, where: str) -> dict:
+    """``--set KEY=VALUE`` options as ``{dotted key: value}`` (one value per key).
+
+    ``where`` names the command in the error ("a campaign", "a run").
+
+    Raises
+    ------
+    ConfigError
+        A malformed assignment, a key given twice, or more than one value (field ``--set``).
+    """
+    from ..campaign.sweep import parse_assignment
+
+    changes: dict = {}
+    for text in assignments or ():
+        key, values = parse_assignment(text)
+        if len(values) != 1:
+            raise ConfigError("--set", f"{key}: one value per key in {where} (evade sweep "
+                                       "flies a grid of values)")
+        if key in changes:
+            raise ConfigError("--set", f"{key} given twice")
+        changes[key] = values[0]
+    return changes
+
+
 def checked_profile(profile: str) -> str:
     """``profile`` if it names a behaviour profile (evade.profiles), else a ConfigError
     naming ``--profile`` and the known ones."""

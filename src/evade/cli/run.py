@@ -22,6 +22,7 @@ from .common import (
     reported,
     resolve_scenario,
     safe_name,
+    set_changes,
 )
 
 
@@ -41,6 +42,11 @@ def run(
         "--no-figure", help="Skip encounter.png (no matplotlib import).")] = False,
     profile: Annotated[str | None, typer.Option(
         "--profile", help="Behaviour profile: daa (default of scenario files), daa-local or paper.",
+        show_default=False)] = None,
+    assignments: Annotated[list[str] | None, typer.Option(
+        "--set", help="KEY=VALUE: change a dotted scenario key (list indices allowed), e.g. "
+                      "bogeys.0.speed=20, sensor.profile=laser or planner.horizon=50; "
+                      "repeat for several keys. Applied after --profile and --seed.",
         show_default=False)] = None,
     seed: Annotated[int | None, typer.Option(
         "--seed", help="Override the scenario's random seed (sensor noise, detection).",
@@ -86,6 +92,14 @@ def run(
         spec = spec.with_changes(seed=seed)
     if profile is not None:
         spec = spec.with_changes(profile=checked_profile(profile))
+    changes = set_changes(assignments, "a run")
+    if changes:
+        from ..campaign.sweep import apply_changes
+
+        try:
+            spec = apply_changes(spec, changes)
+        except ConfigError as error:
+            raise ConfigError(f"--set {error.field}", error.reason) from None
     folder = out if out is not None else Path("out") / safe_name(spec.name)
     if folder.exists() and not folder.is_dir():
         raise CliError(f"--out: {folder} exists and is not a folder")
