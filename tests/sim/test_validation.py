@@ -328,3 +328,15 @@ def test_the_memory_budget_variable(monkeypatch):
     monkeypatch.setenv(MEMORY_BUDGET_VARIABLE, "0.001")
     with pytest.raises(ConfigError, match="budget"):
         build_loop(builtin_scenario("head-on"))
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf"), np.float64("nan")])
+@pytest.mark.parametrize("key", ["bogeys.0.speed", "duration_s", "sensor.noise_std"])
+def test_a_non_finite_number_is_named_as_such(key, value):
+    """NaN and infinities say "finite", not a bound that NaN merely fails to meet."""
+    from evade.campaign.sweep import apply_changes
+
+    with pytest.raises(ConfigError) as info:
+        apply_changes(builtin_scenario("head-on"), {key: value})
+    assert info.value.field == key
+    assert "must be a finite number" in str(info.value)

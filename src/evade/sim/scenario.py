@@ -88,9 +88,13 @@ MAX_DESCRIPTION_CHARS = 10_000
 
 
 def _number(value):
-    """A real number (int or float, numpy's too) but not a bool or a string."""
+    """A finite real number (int or float, numpy's too) but not a bool or a string."""
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         raise PydanticCustomError("float_type", "must be a number, got {got}",
+                                  {"got": _kind(value)})
+    # checked here because pydantic tests the bounds first: NaN would read "should be >= 0"
+    if not math.isfinite(value):
+        raise PydanticCustomError("finite_number", "must be a finite number, got {got}",
                                   {"got": _kind(value)})
     return value
 
