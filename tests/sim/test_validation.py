@@ -340,3 +340,13 @@ def test_a_non_finite_number_is_named_as_such(key, value):
         apply_changes(builtin_scenario("head-on"), {key: value})
     assert info.value.field == key
     assert "must be a finite number" in str(info.value)
+
+
+def test_a_huge_integer_is_out_of_bounds_not_an_overflow():
+    """An int beyond any float is finite: it fails the field's bound in one line."""
+    from evade.campaign.sweep import apply_changes
+
+    with pytest.raises(ConfigError) as info:
+        apply_changes(builtin_scenario("head-on"), {"duration_s": 10 ** 400})
+    assert info.value.field == "duration_s"
+    assert "finite" not in str(info.value)

@@ -93,7 +93,8 @@ def _number(value):
         raise PydanticCustomError("float_type", "must be a number, got {got}",
                                   {"got": _kind(value)})
     # checked here because pydantic tests the bounds first: NaN would read "should be >= 0"
-    if not math.isfinite(value):
+    # (an int is finite, and a huge one would overflow math.isfinite)
+    if not isinstance(value, numbers.Integral) and not math.isfinite(value):
         raise PydanticCustomError("finite_number", "must be a finite number, got {got}",
                                   {"got": _kind(value)})
     return value
