@@ -310,6 +310,45 @@ def test_changed_source_changes_every_encounter_and_records_it(tmp_path):
     assert again.new_encounters == 1
 
 
+def test_changed_source_follows_lists_within_every_encounters_bogeys():
+    """``bogeys.*`` and an index every encounter has are applied; an index only some
+    encounters have is refused before any flight (the distribution has 1 to 3 bogeys)."""
+    base = runner.DistributionSource(make_distribution(bogey_count_probabilities=(0.0, 0.5,
+                                                                                  0.5)))
+    assert (base.min_bogeys, base.max_bogeys) == (2, 3)
+    changed = runner.ChangedSource(base, {"bogeys.*.speed": 6.0, "bogeys.1.offset_m": 1.0,
+                                          "bogeys.-2.vertical_offset_m": 0.5})
+    for index in range(4):
+        flown = changed.scenario(SEED, index)
+        assert [b.speed for b in flown.bogeys] == [6.0] * len(flown.bogeys)
+        assert flown.bogeys[1].offset_m == 1.0 and flown.bogeys[-2].vertical_offset_m == 0.5
+    for key in ("bogeys.2.speed", "bogeys.-3.speed"):
+        with pytest.raises(ConfigError) as error:
+            runner.ChangedSource(base, {key: 6.0})
+        assert error.value.field == key and "2 to 3" in error.value.reason
+
+
+def test_changed_source_names_the_encounter_a_change_does_not_fit():
+    """A source that does not state its fewest bogeys: the encounter without the bogey
+    raises, naming its index."""
+
+    class Unstated:
+        def __init__(self):
+            self.inner = runner.DistributionSource(SHORT)
+
+        def scenario(self, seed, index):
+            return self.inner.scenario(seed, index)
+
+    source = Unstated()
+    counts = [len(source.scenario(SEED, i).bogeys) for i in range(40)]
+    single = counts.index(1)
+    changed = runner.ChangedSource(source, {"bogeys.1.speed": 6.0})
+    with pytest.raises(ConfigError) as error:
+        changed.scenario(SEED, single)
+    assert error.value.field == "bogeys.1.speed"
+    assert error.value.reason.endswith(f"(encounter {single})")
+
+
 @pytest.mark.parametrize("key", ["seed", "name", "profile"])
 def test_changed_source_refuses_the_encounters_own_keys(key):
     with pytest.raises(ConfigError) as error:

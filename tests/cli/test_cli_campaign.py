@@ -129,6 +129,8 @@ def test_bench_campaign_json(app):
     (["--set", "planner.horizon=50", "--set", "planner.horizon=60"], "--set"),
     (["--set", "seed=3"], "--set seed"),
     (["--set", "planner.horizon"], "--set"),
+    (["--set", "bogeys.1.speed=5"], "--set bogeys.1.speed"),  # not every encounter has it
+    (["--set", "bogeys.x.speed=5"], "--set bogeys.x.speed"),
 ])
 def test_campaign_set_bad_input_is_one_line(app, tmp_path, args, field):
     out = tmp_path / "c"
@@ -143,11 +145,15 @@ def test_campaign_set_changes_the_flown_encounters(app, tmp_path):
     result = runner.invoke(app, ["campaign", "--n", "2", "--seed", "3", "--out", str(out),
                                  "--workers", "1", "--json", "--no-progress", "--no-figures",
                                  "--set", "planner.volume_power=1",
-                                 "--set", "sensor.detection_probability=1"])
+                                 "--set", "sensor.detection_probability=1",
+                                 "--set", "bogeys.*.vertical_offset_m=0.5"])
     assert result.exit_code == 0, result.stderr
     data = json.loads(result.stdout)
-    assert data["changes"] == {"planner.volume_power": 1, "sensor.detection_probability": 1}
+    assert data["changes"] == {"planner.volume_power": 1, "sensor.detection_probability": 1,
+                               "bogeys.*.vertical_offset_m": 0.5}
     table = pq.read_table(out / "encounters.parquet").to_pydict()
     assert table["detection_probability"] == [1.0, 1.0]
     for text in table["scenario_json"]:
-        assert json.loads(text)["planner"]["volume_power"] == 1.0
+        flown = json.loads(text)
+        assert flown["planner"]["volume_power"] == 1.0
+        assert [b["vertical_offset_m"] for b in flown["bogeys"]] == [0.5] * len(flown["bogeys"])

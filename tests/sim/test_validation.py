@@ -350,3 +350,23 @@ def test_a_huge_integer_is_out_of_bounds_not_an_overflow():
         apply_changes(builtin_scenario("head-on"), {"duration_s": 10 ** 400})
     assert info.value.field == "duration_s"
     assert "finite" not in str(info.value)
+
+
+def test_with_changes_follows_lists_and_leaves_the_original():
+    """Dotted keys index lists (``bogeys.1``, ``bogeys.-1``, ``bogeys.*``) as in a sweep."""
+    base = builtin_scenario("three-bogeys")
+    changed = base.with_changes(**{"bogeys.1.speed": 4.0, "bogeys.-1.offset_m": 2.5,
+                                   "bogeys.*.vertical_offset_m": 1.5, "planner.horizon": 30})
+    assert [b.speed for b in changed.bogeys] == [base.bogeys[0].speed, 4.0,
+                                                 base.bogeys[2].speed]
+    assert changed.bogeys[2].offset_m == 2.5
+    assert [b.vertical_offset_m for b in changed.bogeys] == [1.5, 1.5, 1.5]
+    assert changed.planner.horizon == 30
+    assert base.bogeys[1].speed != 4.0 and base.planner.horizon != 30
+    for key, reason in (("bogeys.3.speed", "index 3 out of range (bogeys has 3)"),
+                        ("bogeys.x.speed", "bogeys is a list: use an index or *"),
+                        ("planner.horizon.x", "unknown scenario field"),
+                        ("planner..horizon", "empty key")):
+        with pytest.raises(ConfigError) as info:
+            base.with_changes(**{key: 1.0})
+        assert info.value.field == key and info.value.reason == reason

@@ -471,6 +471,7 @@ class ModelSource:
             raise ConfigError("inline", "this version of evade.traffic.motion.RecordedMotion "
                                         "has no inline samples")
         self.max_bogeys = 1
+        self.min_bogeys = 1
         self._drawn: dict[int, ModelEncounter] = {}
 
     @property

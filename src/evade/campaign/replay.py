@@ -571,6 +571,7 @@ class ReplaySource:
         self.options = {k: v for k, v in options.items()}
         self.profile = profile
         self.max_bogeys = max(len(e.record.intruders) for e in self.encounters)
+        self.min_bogeys = min(len(e.record.intruders) for e in self.encounters)
 
     def __len__(self) -> int:
         return len(self.encounters)

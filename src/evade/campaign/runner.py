@@ -313,6 +313,8 @@ class DistributionSource:
         self.distribution = distribution
         self.profile = profile
         self.max_bogeys = distribution.max_bogeys
+        self.min_bogeys = 1 + next(j for j, p in enumerate(distribution.bogey_count_probabilities)
+                                   if p > 0)
 
     def scenario(self, seed: int, index: int):
         """Encounter ``index`` of campaign ``seed``."""
@@ -341,6 +343,7 @@ class ScenarioSource(DistributionSource):
         self.base = scenario.with_changes(**changes)
         self.profile = self.base.profile
         self.max_bogeys = max(len(scenario.bogeys), 1)
+        self.min_bogeys = len(scenario.bogeys)
 
     def scenario(self, seed: int, index: int):
         return self.base.with_changes(seed=encounter_seed(seed, index),
@@ -366,19 +369,35 @@ class ChangedSource:
     encounter off its designed closest approach. The changes are stored in the
     campaign's metadata, so ``--resume`` refuses a campaign flown with other changes,
     and in every row's ``scenario_json``.
+
+    Keys follow lists as in :meth:`~evade.sim.Scenario.with_changes` (``bogeys.*.speed``,
+    ``bogeys.0.speed``). A numeric bogey index must exist in every encounter: with a
+    source that states its fewest bogeys (``min_bogeys``) a larger one is refused here,
+    before any flight; otherwise the encounter without it raises, naming its index.
     """
 
     def __init__(self, source, changes: dict):
+        fewest = getattr(source, "min_bogeys", None)
         for key in changes:
-            if key.split(".")[0] in FIXED_KEYS:
+            parts = key.split(".")
+            if parts[0] in FIXED_KEYS:
                 raise ConfigError(key, "cannot be changed in a campaign (each encounter has "
                                        "its own seed and name; --profile sets the profile)")
+            if fewest is not None and parts[0] == "bogeys" and len(parts) > 1 and \
+                    parts[1].lstrip("-").isdigit() and not -fewest <= int(parts[1]) < fewest:
+                raise ConfigError(key, f"not every encounter has bogey {parts[1]} (they have "
+                                       f"{fewest} to {source.max_bogeys}); bogeys.* changes "
+                                       f"every bogey")
         self.source = source
         self.changes = dict(changes)
 
     def scenario(self, seed: int, index: int):
         """Encounter ``index`` of campaign ``seed``, changed."""
-        return self.source.scenario(seed, index).with_changes(**self.changes)
+        drawn = self.source.scenario(seed, index)
+        try:
+            return drawn.with_changes(**self.changes)
+        except ConfigError as error:
+            raise ConfigError(error.field, f"{error.reason} (encounter {index})") from None
 
     def parameter_kinds(self) -> dict[str, str]:
         return self.source.parameter_kinds()

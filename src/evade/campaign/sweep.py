@@ -12,9 +12,9 @@ indices into lists and ``*`` for every element of a list::
         "host.cruise_speed": [3, 5],                  # cruise speed [m/s]
     })
 
-(``Scenario.with_changes`` only follows dicts; :func:`apply_changes` edits
-``scenario.model_dump()`` through lists too and re-validates with
-``scenario_from_dict``.) Every combination is validated before anything flies;
+(:func:`apply_changes` is ``Scenario.with_changes``: it edits
+``scenario.model_dump()`` and re-validates the whole scenario.) Every combination is
+validated before anything flies;
 the first invalid one is reported as a :class:`~evade.errors.ConfigError`
 naming the key.
 
@@ -31,7 +31,6 @@ scenario's own ``avoidance`` is flown.
 from __future__ import annotations
 
 import contextlib
-import copy
 import itertools
 import json
 import time
@@ -39,7 +38,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from ..errors import ConfigError
-from ..sim.scenario import Scenario, scenario_from_dict
+from ..sim.scenario import Scenario
 from .daa_metrics import DEFAULT_NMAC, DEFAULT_WELL_CLEAR, parse_threshold
 from .distribution import encounter_parameters
 from .executor import Job, check_scheduler, connected, execute, progress_bar, say
@@ -56,54 +55,10 @@ from .store import OutputLock, ResultStore, to_pandas
 SWEEP_NAME = "sweep.parquet"
 
 
-def set_path(data: dict, key: str, value) -> None:
-    """Set dotted ``key`` (numeric list indices, ``*`` = every element) in ``data``."""
-    parts = key.split(".")
-    if not key or any(not p for p in parts):
-        raise ConfigError(key or "set", "empty key")
-
-    def walk(node, depth, where):
-        part = parts[depth]
-        last = depth == len(parts) - 1
-        if isinstance(node, list):
-            if part == "*":
-                indices = range(len(node))
-                if not node:
-                    raise ConfigError(key, f"{where or 'list'} is empty")
-            else:
-                try:
-                    index = int(part)
-                except ValueError:
-                    raise ConfigError(key, f"{where} is a list: use an index or *") from None
-                if not -len(node) <= index < len(node):
-                    raise ConfigError(key, f"index {index} out of range ({where} has "
-                                           f"{len(node)})")
-                indices = [index]
-            for i in indices:
-                if last:
-                    node[i] = copy.deepcopy(value)
-                else:
-                    walk(node[i], depth + 1, f"{where}.{i}")
-            return
-        if not isinstance(node, dict) or part not in node:
-            raise ConfigError(key, "unknown scenario field")
-        if last:
-            node[part] = copy.deepcopy(value)
-        else:
-            child = node[part]
-            if child is None or not isinstance(child, (dict, list)):
-                raise ConfigError(key, "unknown scenario field")
-            walk(child, depth + 1, f"{where}.{part}" if where else part)
-
-    walk(data, 0, "")
-
-
 def apply_changes(base: Scenario, changes: Mapping[str, object]) -> Scenario:
-    """A validated copy of ``base`` with dotted-key ``changes`` (through lists too)."""
-    data = base.model_dump()
-    for key, value in changes.items():
-        set_path(data, key, value)
-    return scenario_from_dict(data)
+    """A validated copy of ``base`` with dotted-key ``changes`` (through lists too;
+    :meth:`evade.sim.Scenario.with_changes`)."""
+    return base.with_changes(**changes)
 
 
 def grid_points(grid: Mapping[str, Sequence]) -> list[dict]:

@@ -155,7 +155,8 @@ def campaign(
                            "several).")] = "mpc",
     assignments: Annotated[list[str] | None, typer.Option(
         "--set", help="KEY=VALUE: a dotted scenario key changed in every encounter (both "
-                      "flights), e.g. planner.volume_power=1 or sensor.noise_std=0.1; "
+                      "flights), e.g. planner.volume_power=1, sensor.noise_std=0.1 or "
+                      "'bogeys.*.speed=15' (list indices as in evade sweep); "
                       "repeat for several keys.", show_default=False)] = None,
     figures: Annotated[bool, typer.Option(
         "--figures/--no-figures", help="Write the campaign figures.")] = True,

@@ -30,6 +30,7 @@ and ``buildings`` describe the environment.
 
 from __future__ import annotations
 
+import copy
 import math
 import numbers
 import os
@@ -492,19 +493,55 @@ class Scenario(_Strict):
         return self
 
     def with_changes(self, **changes) -> Scenario:
-        """A validated copy with top-level or dotted (``"planner.horizon"``) changes."""
+        """A validated copy with top-level or dotted changes (``"planner.horizon"``;
+        numeric indices into lists, ``"bogeys.0.speed"``, and ``*`` for every element;
+        :func:`set_path`). Values are in the scenario file's units (SI)."""
         data = self.model_dump()
         for key, value in changes.items():
-            target = data
-            parts = key.split(".")
-            for part in parts[:-1]:
-                if part not in target or not isinstance(target[part], dict):
-                    raise ConfigError(key, "unknown scenario field")
-                target = target[part]
-            if parts[-1] not in target:
-                raise ConfigError(key, "unknown scenario field")
-            target[parts[-1]] = value
+            set_path(data, key, value)
         return scenario_from_dict(data)
+
+
+def set_path(data: dict, key: str, value) -> None:
+    """Set dotted ``key`` (numeric list indices, ``*`` = every element) in ``data``."""
+    parts = key.split(".")
+    if not key or any(not p for p in parts):
+        raise ConfigError(key or "set", "empty key")
+
+    def walk(node, depth, where):
+        part = parts[depth]
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if part == "*":
+                indices = range(len(node))
+                if not node:
+                    raise ConfigError(key, f"{where or 'list'} is empty")
+            else:
+                try:
+                    index = int(part)
+                except ValueError:
+                    raise ConfigError(key, f"{where} is a list: use an index or *") from None
+                if not -len(node) <= index < len(node):
+                    raise ConfigError(key, f"index {index} out of range ({where} has "
+                                           f"{len(node)})")
+                indices = [index]
+            for i in indices:
+                if last:
+                    node[i] = copy.deepcopy(value)
+                else:
+                    walk(node[i], depth + 1, f"{where}.{i}")
+            return
+        if not isinstance(node, dict) or part not in node:
+            raise ConfigError(key, "unknown scenario field")
+        if last:
+            node[part] = copy.deepcopy(value)
+        else:
+            child = node[part]
+            if child is None or not isinstance(child, (dict, list)):
+                raise ConfigError(key, "unknown scenario field")
+            walk(child, depth + 1, f"{where}.{part}" if where else part)
+
+    walk(data, 0, "")
 
 
 _MOTION_KINDS = ("straight", "turn", "climb", "speed_change", "waypoints", "recorded")
