@@ -385,9 +385,11 @@ class ChangedSource:
                                        "its own seed and name; --profile sets the profile)")
             if fewest is not None and parts[0] == "bogeys" and len(parts) > 1 and \
                     parts[1].lstrip("-").isdigit() and not -fewest <= int(parts[1]) < fewest:
-                raise ConfigError(key, f"not every encounter has bogey {parts[1]} (they have "
-                                       f"{fewest} to {source.max_bogeys}); bogeys.* changes "
-                                       f"every bogey")
+                counts = (f"each has {fewest} bogey{'s' if fewest > 1 else ''}"
+                          if fewest == source.max_bogeys else
+                          f"they have {fewest} to {source.max_bogeys} bogeys")
+                raise ConfigError(key, f"not every encounter has bogeys.{parts[1]} ({counts}); "
+                                       f"bogeys.* changes every bogey")
         self.source = source
         self.changes = dict(changes)
 
