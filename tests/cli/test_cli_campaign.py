@@ -98,10 +98,11 @@ def test_sweep_rows_and_json(app, tmp_path):
 
 
 @pytest.mark.parametrize("args, field", [
-    (["head-on", "--set", "bogeys.3.speed=1"], "bogeys.3.speed"),
+    (["head-on", "--set", "bogeys.3.speed=1"], "error: --set bogeys.3.speed:"),
     (["head-on", "--set", "nonsense"], "--set"),
-    (["head-on", "--set", "planner.nope=1,2"], "planner.nope"),
-    (["head-on", "--set", "bogeys.0.speed=-1"], "bogeys.0.speed"),
+    (["head-on", "--set", "planner.nope=1,2"], "error: --set planner.nope:"),
+    (["head-on", "--set", "bogeys.0.speed=-1"], "error: --set bogeys.0.speed:"),
+    (["head-on", "--set", "run=1,2"], "error: --set run:"),
     (["head-on"], "--set"),
     (["no-such-scenario", "--set", "duration_s=1"], "scenario"),
 ])

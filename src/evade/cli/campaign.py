@@ -362,11 +362,17 @@ def sweep(
     folder = out if out is not None else Path("out") / f"sweep-{name}"
     if folder.exists() and not folder.is_dir():
         raise CliError(f"--out: {folder} exists and is not a folder")
-    frame = run_sweep(base_scenario, grid, out_path=folder / SWEEP_NAME, workers=workers,
-                      scheduler=scheduler, progress=progress, pair=pair,
-                      keep_time_budget=keep_time_budget,
-                      nmac=parse_threshold(nmac, "--nmac"),
-                      well_clear=parse_threshold(well_clear, "--well-clear"))
+    nmac_t = parse_threshold(nmac, "--nmac")
+    wc_t = parse_threshold(well_clear, "--well-clear")
+    try:
+        frame = run_sweep(base_scenario, grid, out_path=folder / SWEEP_NAME, workers=workers,
+                          scheduler=scheduler, progress=progress, pair=pair,
+                          keep_time_budget=keep_time_budget, nmac=nmac_t, well_clear=wc_t)
+    except ConfigError as error:
+        # a grid point the scenario refuses names its key as evade run and campaign do
+        if error.field.split(".")[0] in {key.split(".")[0] for key in grid}:
+            raise ConfigError(f"--set {error.field}", error.reason) from None
+        raise
     suffix = "_on" if pair else ""
     shown = ["run", *grid, "status", f"min_separation_m{suffix}", f"collision{suffix}",
              f"nmac{suffix}", f"max_deviation_m{suffix}", f"evasion_activations{suffix}",
