@@ -1,21 +1,29 @@
-"""What reusing the rollout's penalty partials in the costate pass could save, at most.
+"""The shaped penalty's cost in a rollout and a costate pass, and what reusing the
+rollout's penalty partials in the costate pass could save, at most.
+
+The times without the penalty (w_P = 0) should match the G-form kernels' on the same
+problem (about 1.8 and 2.3 us on this machine): before 2026-12-24 a branch in the
+shaped penalty made them 8.4 and 10.6 us (README, "A branch that cost half the
+throughput").
 
 The lead: the rollout evaluates the volume-shaped penalty of eq. (8) at every step, and
 the costate pass evaluates it again for its gradient. Storing the partials during the
 rollout would save the second evaluation (less the storing, and wasted on rejected line-
 search trials). This times one rollout (``rollout_cost``) and one costate pass
-(``costate_gradient``), the compiled kernels of every iteration, on the EVASION problem
-of ``evade bench`` at N = 100 with 1 and 3 bogeys, with the ``daa`` profile's shaped
-penalty (the sNMAC cylinder grown by its margin, p = 2, 0.25 sigma of inflation with a
-0.8 m spread, the collision sphere) and once more without any penalty (w_P = 0). The
-difference of the two costate passes is the most the reuse can save per iteration.
-Best of 5 runs of 20,000 calls each. Run it with nothing else running:
+(``costate_gradient``), the compiled kernels of every iteration, inside compiled loops
+(a call from Python costs several microseconds more than the kernel), on the EVASION
+problem of ``evade bench`` at N = 100 with 1, 2 and 3 bogeys, with the ``daa`` profile's
+shaped penalty (the sNMAC cylinder grown by its margin, p = 2, 0.25 sigma of inflation
+with a 0.8 m spread, the collision sphere) and once more without any penalty (w_P = 0,
+as in NORMAL). The difference of the two costate passes is the most the reuse can save
+per iteration. Best of 5 runs of 20,000 calls each. Run it with nothing else running:
 
     PYTHONPATH=src python docs/scripts/penalty_gradient_share.py
 """
 import time
 
 import numpy as np
+from numba import njit
 
 from evade.cost import build_cost
 from evade.optim.benchmark import evasion_problem
@@ -35,19 +43,33 @@ shaped = EVASION_WEIGHTS.replace(volume_extent=(grown.horizontal_m, grown.vertic
                                  sphere_weight=daa.sphere_weight)
 
 
-def best_time(call) -> float:
-    """Best of REPEATS mean times of CALLS calls [s]."""
-    call()
+@njit
+def _rollouts(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, calls):
+    total = 0.0
+    for _ in range(calls):
+        total += rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X)
+    return total
+
+
+@njit
+def _costates(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G, calls):
+    for _ in range(calls):
+        costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G)
+    return G[0, 0]
+
+
+def best_time(loop, *args) -> float:
+    """Best of REPEATS mean times [s] of one call inside ``loop`` (CALLS calls)."""
+    loop(*args, 1)
     best = np.inf
     for _ in range(REPEATS):
         start = time.perf_counter()
-        for _ in range(CALLS):
-            call()
+        loop(*args, CALLS)
         best = min(best, (time.perf_counter() - start) / CALLS)
     return best
 
 
-for bogeys in (1, 3):
+for bogeys in (1, 2, 3):
     problem, x0 = evasion_problem(model, 100, bogeys, seed=3)
     spreads = np.full(problem.obstacles.shape[:2] + (2,), SPREAD_M)
     obstacles = np.concatenate([problem.obstacles, spreads], axis=2)
@@ -59,14 +81,14 @@ for bogeys in (1, 3):
                               input_groups(model))
         U = np.zeros((100, model.n_inputs))
         G = np.zeros_like(U)
-        times[label] = (
-            best_time(lambda p=p, work=work, U=U, x0=x0: rollout_cost(
-                model.params, p.cost, x0, U, p.x_ref, p.u_ref, p.obstacles, p.valid, work.X)),
-            best_time(lambda p=p, work=work, U=U, G=G: costate_gradient(
-                model.params, p.cost, work.X, U, p.x_ref, p.u_ref, p.obstacles, p.valid, work,
-                G)))
-    rollout, costate = (1e6 * t for t in times["shaped"])
-    saved = costate - 1e6 * times["none"][1]
-    print(f"N = 100, B = {bogeys}: rollout {rollout:.1f} us, costate pass {costate:.1f} us, "
-          f"of which the penalty {saved:.1f} us = {100 * saved / (rollout + costate):.0f} % "
-          f"of one rollout and costate pass")
+        common = (model.params, p.cost)
+        data = (p.x_ref, p.u_ref, p.obstacles, p.valid)
+        times[label] = (best_time(_rollouts, *common, x0, U, *data, work.X),
+                        best_time(_costates, *common, work.X, U, *data, work, G))
+    (rollout, costate), (rollout_0, costate_0) = ((1e6 * a, 1e6 * b) for a, b in
+                                                  (times["shaped"], times["none"]))
+    saved = costate - costate_0
+    print(f"N = 100, B = {bogeys}: rollout {rollout:.1f} us ({rollout_0:.1f} without the "
+          f"penalty), costate pass {costate:.1f} us ({costate_0:.1f}); the penalty's part "
+          f"of the costate pass, {saved:.1f} us, is {100 * saved / (rollout + costate):.0f} "
+          f"% of one rollout and costate pass")

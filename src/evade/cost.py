@@ -189,17 +189,19 @@ def _shaped(cost, sigma_h, sigma_z, dx, dy, dz):
     gx = scale * ds_da * 2.0 * dx / (radius * radius)
     gy = scale * ds_da * 2.0 * dy / (radius * radius)
     gz = scale * ds_db * 2.0 * dz / (height * height)
+    # the collision sphere: the cylinder's flat lid gives no reason to move sideways
+    # near its axis, but a collision is judged by the 3-D distance. Added without a
+    # branch on lambda > 0 (lambda = 0 adds exact zeros): with the branch, numba's code
+    # for the whole shaped rollout and costate pass ran 3-5 times slower, even with
+    # no intruder (docs/scripts/penalty_gradient_share.py).
     weight = cost.sphere_weight
-    if weight > 0.0:
-        # the collision sphere: the cylinder's flat lid gives no reason to move sideways
-        # near its axis, but a collision is judged by the 3-D distance
-        g0, g1, g2 = cost.proximity_shape
-        inverse = 1.0 / (g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon)
-        value += weight * inverse
-        factor = -2.0 * weight * inverse * inverse
-        gx += factor * g0 * dx
-        gy += factor * g1 * dy
-        gz += factor * g2 * dz
+    g0, g1, g2 = cost.proximity_shape
+    inverse = 1.0 / (g0 * dx * dx + g1 * dy * dy + g2 * dz * dz + cost.proximity_epsilon)
+    value += weight * inverse
+    factor = -2.0 * weight * inverse * inverse
+    gx += factor * g0 * dx
+    gy += factor * g1 * dy
+    gz += factor * g2 * dz
     return value, gx, gy, gz
 
 
