@@ -231,6 +231,11 @@ class EncounterDistribution(BaseModel):
     def max_bogeys(self) -> int:
         return len(self.bogey_count_probabilities)
 
+    @property
+    def min_bogeys(self) -> int:
+        """The fewest bogeys an encounter can have (the first count drawn with P > 0)."""
+        return 1 + next(j for j, p in enumerate(self.bogey_count_probabilities) if p > 0)
+
 
 def make_distribution(**fields) -> EncounterDistribution:
     """An :class:`EncounterDistribution`, with ConfigError (field: reason) if invalid."""

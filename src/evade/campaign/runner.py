@@ -313,8 +313,7 @@ class DistributionSource:
         self.distribution = distribution
         self.profile = profile
         self.max_bogeys = distribution.max_bogeys
-        self.min_bogeys = 1 + next(j for j, p in enumerate(distribution.bogey_count_probabilities)
-                                   if p > 0)
+        self.min_bogeys = distribution.min_bogeys
 
     def scenario(self, seed: int, index: int):
         """Encounter ``index`` of campaign ``seed``."""

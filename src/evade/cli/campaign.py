@@ -25,6 +25,7 @@ from .common import (
     checked_profile,
     dumps,
     fmt,
+    named_by_set,
     reported,
     resolve_scenario,
     safe_name,
@@ -256,11 +257,9 @@ def changed_source(source, distribution, profile: str, changes: dict, seed: int)
     from ..campaign.runner import ChangedSource, DistributionSource
 
     base = source if source is not None else DistributionSource(distribution, profile)
-    try:
+    with named_by_set():
         changed = ChangedSource(base, changes)
         changed.scenario(seed, 0)
-    except ConfigError as error:
-        raise ConfigError(f"--set {error.field}", error.reason) from None
     return changed
 
 
@@ -364,15 +363,10 @@ def sweep(
         raise CliError(f"--out: {folder} exists and is not a folder")
     nmac_t = parse_threshold(nmac, "--nmac")
     wc_t = parse_threshold(well_clear, "--well-clear")
-    try:
+    with named_by_set(grid):  # a grid point the scenario refuses names its key
         frame = run_sweep(base_scenario, grid, out_path=folder / SWEEP_NAME, workers=workers,
                           scheduler=scheduler, progress=progress, pair=pair,
                           keep_time_budget=keep_time_budget, nmac=nmac_t, well_clear=wc_t)
-    except ConfigError as error:
-        # a grid point the scenario refuses names its key as evade run and campaign do
-        if error.field.split(".")[0] in {key.split(".")[0] for key in grid}:
-            raise ConfigError(f"--set {error.field}", error.reason) from None
-        raise
     suffix = "_on" if pair else ""
     shown = ["run", *grid, "status", f"min_separation_m{suffix}", f"collision{suffix}",
              f"nmac{suffix}", f"max_deviation_m{suffix}", f"evasion_activations{suffix}",

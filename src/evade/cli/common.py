@@ -16,6 +16,7 @@ The contract (README, "Bad input"):
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
@@ -146,6 +147,18 @@ def set_changes(assignments: list[str] | None, where: str) -> dict:
             raise ConfigError("--set", f"{key} given twice")
         changes[key] = values[0]
     return changes
+
+
+@contextlib.contextmanager
+def named_by_set(keys=None):
+    """Re-raise a :class:`ConfigError` about a scenario key as field ``--set KEY``
+    (``keys``: only for errors under the top-level keys of these; None: any)."""
+    try:
+        yield
+    except ConfigError as error:
+        if keys is None or error.field.split(".")[0] in {key.split(".")[0] for key in keys}:
+            raise ConfigError(f"--set {error.field}", error.reason) from None
+        raise
 
 
 def checked_profile(profile: str) -> str:

@@ -19,6 +19,7 @@ from .common import (
     dumps,
     fmt,
     metrics_table,
+    named_by_set,
     reported,
     resolve_scenario,
     safe_name,
@@ -94,12 +95,8 @@ def run(
         spec = spec.with_changes(profile=checked_profile(profile))
     changes = set_changes(assignments, "a run")
     if changes:
-        from ..campaign.sweep import apply_changes
-
-        try:
-            spec = apply_changes(spec, changes)
-        except ConfigError as error:
-            raise ConfigError(f"--set {error.field}", error.reason) from None
+        with named_by_set():
+            spec = spec.with_changes(**changes)
     folder = out if out is not None else Path("out") / safe_name(spec.name)
     if folder.exists() and not folder.is_dir():
         raise CliError(f"--out: {folder} exists and is not a folder")
