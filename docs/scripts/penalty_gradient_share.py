@@ -1,5 +1,6 @@
-"""The shaped penalty's cost in a rollout and a costate pass, and what reusing the
-rollout's penalty partials in the costate pass could save, at most.
+"""The shaped penalty's cost in a rollout and a costate pass, and what keeping the
+rollout's penalty partials for the costate pass saves (the solver's pair since
+2026-12-24: ``rollout_cost_keeping`` and ``costate_gradient_kept_into``).
 
 The times without the penalty (w_P = 0) should match the G-form kernels' on the same
 problem (about 1.8 and 2.3 us on this machine): before 2026-12-24 a branch in the
@@ -16,7 +17,8 @@ problem of ``evade bench`` at N = 100 with 1, 2 and 3 bogeys, with the ``daa`` p
 shaped penalty (the sNMAC cylinder grown by its margin, p = 2, 0.25 sigma of inflation
 with a 0.8 m spread, the collision sphere) and once more without any penalty (w_P = 0,
 as in NORMAL). The difference of the two costate passes is the most the reuse can save
-per iteration. Best of 5 runs of 20,000 calls each. Run it with nothing else running:
+per iteration; the kept pair is timed beside it, and its gradient is checked to be the
+same, bit for bit. Best of 5 runs of 20,000 calls each. Run it with nothing else running:
 
     PYTHONPATH=src python docs/scripts/penalty_gradient_share.py
 """
@@ -27,7 +29,13 @@ from numba import njit
 
 from evade.cost import build_cost
 from evade.optim.benchmark import evasion_problem
-from evade.optim.kernels import costate_gradient, make_workspace, rollout_cost
+from evade.optim.kernels import (
+    costate_gradient,
+    costate_gradient_kept_into,
+    make_workspace,
+    rollout_cost,
+    rollout_cost_keeping,
+)
 from evade.optim.solver import OptimalControlProblem, input_groups, input_scale
 from evade.profiles import get_profile
 from evade.supervisor import EVASION_WEIGHTS
@@ -58,6 +66,26 @@ def _costates(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, G, calls)
     return G[0, 0]
 
 
+@njit
+def _kept_rollouts(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, partials, calls):
+    total = 0.0
+    for _ in range(calls):
+        total += rollout_cost_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X,
+                                      partials)
+    return total
+
+
+@njit
+def _kept_costates(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, partials, G,
+                   calls):
+    lam, lam_next, A, B = work.costate, work.costate_next, work.A, work.B
+    lx, lu, u_tmp = work.lx, work.lu, work.u_tmp
+    for _ in range(calls):
+        costate_gradient_kept_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam,
+                                   lam_next, A, B, lx, lu, u_tmp, partials, G)
+    return G[0, 0]
+
+
 def best_time(loop, *args) -> float:
     """Best of REPEATS mean times [s] of one call inside ``loop`` (CALLS calls)."""
     loop(*args, 1)
@@ -85,10 +113,21 @@ for bogeys in (1, 2, 3):
         data = (p.x_ref, p.u_ref, p.obstacles, p.valid)
         times[label] = (best_time(_rollouts, *common, x0, U, *data, work.X),
                         best_time(_costates, *common, work.X, U, *data, work, G))
-    (rollout, costate), (rollout_0, costate_0) = ((1e6 * a, 1e6 * b) for a, b in
-                                                  (times["shaped"], times["none"]))
+        if label == "shaped":
+            partials = np.empty((obstacles.shape[0], 101, 3))
+            G_kept = np.zeros_like(U)
+            times["kept"] = (best_time(_kept_rollouts, *common, x0, U, *data, work.X,
+                                       partials),
+                             best_time(_kept_costates, *common, work.X, U, *data, work,
+                                       partials, G_kept))
+            same = np.array_equal(G, G_kept)
+    (rollout, costate), (rollout_0, costate_0), (kept_rollout, kept_costate) = (
+        (1e6 * a, 1e6 * b) for a, b in (times["shaped"], times["none"], times["kept"]))
     saved = costate - costate_0
     print(f"N = 100, B = {bogeys}: rollout {rollout:.1f} us ({rollout_0:.1f} without the "
           f"penalty), costate pass {costate:.1f} us ({costate_0:.1f}); the penalty's part "
           f"of the costate pass, {saved:.1f} us, is {100 * saved / (rollout + costate):.0f} "
-          f"% of one rollout and costate pass")
+          f"% of one rollout and costate pass; with the partials kept: rollout "
+          f"{kept_rollout:.1f} us, costate pass {kept_costate:.1f} us, together "
+          f"{100 * (1 - (kept_rollout + kept_costate) / (rollout + costate)):.0f} % less, "
+          f"the same gradient to the bit: {same}")

@@ -219,6 +219,13 @@ def proximity_term(cost, shaped, sigma_h, sigma_z, dx, dy, dz):
 
 
 @inline_kernel
+def no_partials():
+    """The ``partials`` argument of a pass that neither keeps nor reads them (an empty
+    (0, 0, 3) array: the argument is typed in every caller, though never touched)."""
+    return np.empty((0, 0, 3))
+
+
+@inline_kernel
 def proximity_gradient(cost, sigma_h, sigma_z, dx, dy, dz):
     """Gradient of ``w_P P`` (eq. 8, or its volume-shaped form) with respect to the vehicle
     position [cost/m] for its offset ``(dx, dy, dz)`` [m] from a predicted bogey position
@@ -278,8 +285,12 @@ def building_offset(building, x, y, z):
 
 
 @inline_kernel
-def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped):
-    """Tracking, S(x) and proximity terms at state ``X[k]`` with weights ``q``."""
+def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped, partials, keep):
+    """Tracking, S(x) and proximity terms at state ``X[k]`` with weights ``q``; with
+    ``keep`` (a literal, shaped penalty only) the penalty's partials are written into
+    ``partials`` (I, N+1, 3): ``dP/d(dx, dy, dz)`` of bogey ``l`` at step ``k`` wherever
+    the penalty is nonzero, for the costate pass on this trajectory to read rather than
+    evaluate again (the same operations, so the same bits)."""
     p0, p1, p2 = cost.position_index
     v0, v1, v2 = cost.velocity_index
     heading = cost.heading_index
@@ -308,9 +319,24 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped):
             if valid[l]:
                 sigma_h = obstacles[l, k, 3] if spread else 0.0
                 sigma_z = obstacles[l, k, 4] if spread else 0.0
-                value += cost.proximity_gain * proximity_term(
-                    cost, shaped, sigma_h, sigma_z, X[k, p0] - obstacles[l, k, 0],
-                    X[k, p1] - obstacles[l, k, 1], X[k, p2] - obstacles[l, k, 2])
+                dx = X[k, p0] - obstacles[l, k, 0]
+                dy = X[k, p1] - obstacles[l, k, 1]
+                dz = X[k, p2] - obstacles[l, k, 2]
+                if shaped and keep:
+                    # proximity_term, keeping the partials where it is nonzero (written
+                    # here, not in a kernel of its own: an array passed into an inlined,
+                    # branching kernel made the rollout four times slower, as above)
+                    radius = cost.proximity_radius
+                    if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
+                        term = 0.0
+                    else:
+                        term, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
+                        partials[l, k, 0] = gx
+                        partials[l, k, 1] = gy
+                        partials[l, k, 2] = gz
+                else:
+                    term = proximity_term(cost, shaped, sigma_h, sigma_z, dx, dy, dz)
+                value += cost.proximity_gain * term
     for o in range(cost.buildings.shape[0]):
         dx, dy, dz = building_offset(cost.buildings[o], X[k, p0], X[k, p1], X[k, p2])
         value += cost.obstacle_gain / (dx * dx + dy * dy + dz * dz + cost.obstacle_epsilon)
@@ -318,8 +344,11 @@ def _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped):
 
 
 @inline_kernel
-def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped):
-    """Write the gradient of :func:`_state_terms` with respect to ``X[k]`` into ``lx``."""
+def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped, partials,
+                          kept):
+    """Write the gradient of :func:`_state_terms` with respect to ``X[k]`` into ``lx``;
+    with ``kept`` (a literal, shaped penalty only) the penalty's partials are read from
+    ``partials``, as the rollout of this very ``X`` kept them."""
     p0, p1, p2 = cost.position_index
     v0, v1, v2 = cost.velocity_index
     heading = cost.heading_index
@@ -373,9 +402,14 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped):
             if radius > 0.0 and dx * dx + dy * dy + dz * dz >= radius * radius:
                 continue
             if shaped:
-                sigma_h = obstacles[l, k, 3] if spread else 0.0
-                sigma_z = obstacles[l, k, 4] if spread else 0.0
-                _, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
+                if kept:
+                    gx = partials[l, k, 0]
+                    gy = partials[l, k, 1]
+                    gz = partials[l, k, 2]
+                else:
+                    sigma_h = obstacles[l, k, 3] if spread else 0.0
+                    sigma_z = obstacles[l, k, 4] if spread else 0.0
+                    _, gx, gy, gz = _shaped(cost, sigma_h, sigma_z, dx, dy, dz)
                 lx[p0] += cost.proximity_gain * gx
                 lx[p1] += cost.proximity_gain * gy
                 lx[p2] += cost.proximity_gain * gz
@@ -388,10 +422,12 @@ def _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped):
 
 
 @inline_kernel
-def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped):
+def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped, partials,
+               keep):
     """``L_k`` of eq. (5) at horizon step ``k`` (``q``, ``r`` from :func:`weight_arrays`;
-    ``shaped`` from :func:`is_shaped`)."""
-    value = _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped)
+    ``shaped`` from :func:`is_shaped`; ``partials`` (I, N+1, 3) and ``keep``:
+    :func:`_state_terms`)."""
+    value = _state_terms(cost, q, X, x_ref, obstacles, valid, k, shaped, partials, keep)
     effort = 0.0
     for j in range(U.shape[1]):
         e = U[k, j] - u_ref[k, j]
@@ -400,23 +436,27 @@ def stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped):
 
 
 @inline_kernel
-def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped):
-    """Write ``dL_k/dx`` into ``lx`` (n,) and ``dL_k/du`` into ``lu`` (m,)."""
-    _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped)
+def stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped,
+                   partials, kept):
+    """Write ``dL_k/dx`` into ``lx`` (n,) and ``dL_k/du`` into ``lu`` (m,) (``partials``
+    and ``kept``: :func:`_state_terms_gradient`)."""
+    _state_terms_gradient(cost, q, X, x_ref, obstacles, valid, k, lx, shaped, partials, kept)
     for j in range(U.shape[1]):
         lu[j] = r[j] * (U[k, j] - u_ref[k, j])
 
 
 @inline_kernel
-def terminal_cost(cost, qf, X, x_ref, obstacles, valid, k, shaped):
+def terminal_cost(cost, qf, X, x_ref, obstacles, valid, k, shaped, partials,
+                  keep):
     """``F(x_N)`` at the last horizon step ``k = N``."""
-    return _state_terms(cost, qf, X, x_ref, obstacles, valid, k, shaped)
+    return _state_terms(cost, qf, X, x_ref, obstacles, valid, k, shaped, partials, keep)
 
 
 @inline_kernel
-def terminal_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped):
+def terminal_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped, partials,
+                      kept):
     """Write ``dF/dx_N`` into ``lx`` (n,)."""
-    _state_terms_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped)
+    _state_terms_gradient(cost, qf, X, x_ref, obstacles, valid, k, lx, shaped, partials, kept)
 
 
 @kernel
@@ -427,8 +467,11 @@ def _stage_py(cost, x, u, x_ref, u_ref, obstacles, valid, k, lx, lu):
     XR = x_ref.reshape((1, x_ref.shape[0]))
     UR = u_ref.reshape((1, u_ref.shape[0]))
     shaped = is_shaped(cost)
-    stage_gradient(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lx, lu, shaped)
-    return stage_cost(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, shaped)
+    none = no_partials()
+    stage_gradient(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, lx, lu, shaped,
+                   none, False)
+    return stage_cost(cost, q, r, X, U, XR, UR, obstacles[:, k:k + 1], valid, 0, shaped, none,
+                      False)
 
 
 @kernel
@@ -437,8 +480,10 @@ def _terminal_py(cost, x, x_ref, obstacles, valid, k, lx):
     X = x.reshape((1, x.shape[0]))
     XR = x_ref.reshape((1, x_ref.shape[0]))
     shaped = is_shaped(cost)
-    terminal_gradient(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lx, shaped)
-    return terminal_cost(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, shaped)
+    none = no_partials()
+    terminal_gradient(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, lx, shaped, none,
+                      False)
+    return terminal_cost(cost, qf, X, XR, obstacles[:, k:k + 1], valid, 0, shaped, none, False)
 
 
 def evaluate_stage(cost: CostParams, x, u, x_ref, u_ref, obstacles, valid, k: int):

@@ -18,6 +18,13 @@ from test_gradient import (  # tests/optim is on sys.path (pytest prepend mode)
 )
 
 from evade.cost import evaluate_stage, evaluate_terminal, is_shaped
+from evade.optim.kernels import (
+    costate_gradient,
+    costate_gradient_kept_into,
+    make_workspace,
+    rollout_cost,
+    rollout_cost_keeping,
+)
 from evade.optim.solver import OptimalControlProblem
 
 # the daa profile's grown sNMAC cylinder, its inflation and its collision sphere
@@ -77,3 +84,43 @@ def test_the_costate_gradient_of_each_form_matches_finite_differences(form):
     numeric = fd_gradient(lambda V: problem.cost_of(x0, V), U, 1e-6)
     assert np.all(np.isfinite(analytic))
     assert_gradient_close(analytic, numeric, value=problem.cost_of(x0, U), h=1e-6)
+
+
+KEPT_CASES = {
+    "G form": (PENALISED, (True, True)),
+    "volume-shaped": (SHAPED, (True, True)),
+    "volume-shaped, one bogey not tracked": (SHAPED, (False, True)),
+    "volume-shaped, cut off at 25 m": (SHAPED.replace(proximity_radius=25.0), (True, True)),
+}
+
+
+@pytest.mark.parametrize("case", list(KEPT_CASES))
+def test_the_kept_partials_give_the_same_cost_and_gradient_to_the_bit(case):
+    # the solver's rollouts keep the shaped penalty's partials for the costate pass that
+    # follows; that pair must compute exactly what the separate pair computes
+    weights, tracked = KEPT_CASES[case]
+    problem, x0 = _problem(weights)
+    valid = np.array(tracked)
+    params, cost = problem.model.params, problem.cost
+    data = (problem.x_ref, problem.u_ref, problem.obstacles, valid)
+    n, m, N = problem.model.n_states, problem.model.n_inputs, problem.horizon
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        U = random_inputs(rng, N)
+        work = make_workspace(n, m, N, np.ones(m))
+        X = np.empty((N + 1, n))
+        value = rollout_cost(params, cost, x0, U, *data, X)
+        gradient = np.empty((N, m))
+        costate_gradient(params, cost, X, U, *data, work, gradient)
+        # stale values in the buffer must not leak into the gradient
+        partials = np.full((problem.obstacles.shape[0], N + 1, 3), np.nan)
+        X_kept = np.empty((N + 1, n))
+        value_kept = rollout_cost_keeping(params, cost, x0, U, *data, X_kept, partials)
+        gradient_kept = np.empty((N, m))
+        costate_gradient_kept_into(params, cost, X_kept, U, *data, work.costate,
+                                   work.costate_next, work.A, work.B, work.lx, work.lu,
+                                   work.u_tmp, partials, gradient_kept)
+        assert value_kept == value
+        assert np.array_equal(X_kept, X)
+        assert np.array_equal(gradient_kept, gradient)
+        assert np.abs(gradient).max() > 0.0

@@ -125,6 +125,7 @@ from ..clock import monotonic_ns
 from ..cost import (
     input_count,
     is_shaped,
+    no_partials,
     stage_cost,
     stage_gradient,
     state_count,
@@ -602,6 +603,7 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
     L = np.zeros((m, m))
     lx = np.zeros(n)
     lu = np.zeros(m)
+    none = no_partials()
     gx = np.zeros(n)
     gu = np.zeros(m)
     A = np.zeros((n, n))
@@ -615,14 +617,15 @@ def _backward_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, mu, work, 
     qp_step = np.zeros(m)
     qp_w = np.zeros(m)
     qp_z = np.zeros(m)
-    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, Vx, shaped)
+    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, Vx, shaped, none, False)
     terminal_hessian(cost, qf, X, x_ref, obstacles, valid, N, Vxx, shaped)
     dv1 = 0.0
     dv2 = 0.0
     qp_total = 0
     shifted_steps = 0
     for k in range(N - 1, -1, -1):
-        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped)
+        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped,
+                       none, False)
         model_expansion(model, X[k], U[k], Vx, Vxx, gx, gu, Qxx, Quu, Qux, A, B, W)
         if curvature:
             model_curvature(model, X[k], U[k], Vx, Qxx, Quu, Qux)
@@ -703,6 +706,7 @@ def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, 
     q, r, qf = weight_arrays(cost)
     Xn = work.X_trial
     Un = work.U_trial
+    none = no_partials()
     K = work.feedback
     kff = work.feedforward
     dx = work.dx
@@ -717,11 +721,12 @@ def _forward_pass(model, cost, x0, X, U, alpha, x_ref, u_ref, obstacles, valid, 
                 acc += K[k, j, i] * dx[i]
             Un[k, j] = acc
         model_project(model, Un[k])
-        value += stage_cost(cost, q, r, Xn, Un, x_ref, u_ref, obstacles, valid, k, shaped)
+        value += stage_cost(cost, q, r, Xn, Un, x_ref, u_ref, obstacles, valid, k, shaped,
+                            none, False)
         if value > bound:
             return np.inf
         model_step(model, Xn[k], Un[k], Xn[k + 1])
-    value += terminal_cost(cost, qf, Xn, x_ref, obstacles, valid, N, shaped)
+    value += terminal_cost(cost, qf, Xn, x_ref, obstacles, valid, N, shaped, none, False)
     return np.inf if value > bound else value
 
 

@@ -41,6 +41,7 @@ from ..clock import monotonic_ns
 from ..cost import (
     input_count,
     is_shaped,
+    no_partials,
     stage_cost,
     stage_gradient,
     state_count,
@@ -144,31 +145,42 @@ def make_workspace(n_states: int, n_inputs: int, horizon: int, input_scale,
 
 
 @inline_kernel
-def _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, shaped):
+def _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, shaped,
+                  partials, keep):
     """:func:`rollout_cost`, stopping with ``inf`` once the running sum exceeds ``bound``
-    (``shaped``: a literal, :func:`evade.cost.is_shaped`)."""
+    (``shaped``: a literal, :func:`evade.cost.is_shaped`; ``keep``, a literal: write the
+    shaped penalty's partials into ``partials``, :func:`rollout_cost_keeping`)."""
     N = U.shape[0]
     q, r, qf = weight_arrays(cost)
     X[0, :] = x0
     value = 0.0
     for k in range(N):
-        value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped)
+        value += stage_cost(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, shaped,
+                            partials, keep)
         if value > bound:
             return np.inf
         model_step(model, X[k], U[k], X[k + 1])
-    value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N, shaped)
+    value += terminal_cost(cost, qf, X, x_ref, obstacles, valid, N, shaped, partials, keep)
     return np.inf if value > bound else value
 
 
 # one kernel per penalty form, each inlining its pass once (module :mod:`evade.cost`)
 @kernel
 def _rollout_shaped(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
-    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, True)
+    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, True,
+                         no_partials(), False)
+
+
+@kernel
+def _rollout_shaped_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, partials):
+    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, np.inf, True,
+                         partials, True)
 
 
 @kernel
 def _rollout_g_form(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
-    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, False)
+    return _rollout_pass(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound, False,
+                         no_partials(), False)
 
 
 @kernel
@@ -183,6 +195,18 @@ def _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, bound):
 def rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X):
     """Roll eq. (1) forward from ``x0`` under ``U`` into ``X``; return V of eq. (4)."""
     return _rollout(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, np.inf)
+
+
+@kernel
+def rollout_cost_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, partials):
+    """:func:`rollout_cost`, keeping the shaped penalty's partials in ``partials`` (I, N+1,
+    3) for :func:`costate_gradient_kept_into` on this ``X`` and ``U``: the solver's
+    rollouts, whose trajectory the costate pass visits next. With the paper's G form
+    nothing is kept (its partials cost less than storing them)."""
+    if is_shaped(cost):
+        return _rollout_shaped_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X,
+                                       partials)
+    return _rollout_g_form(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, np.inf)
 
 
 @kernel
@@ -205,15 +229,18 @@ def costate_gradient(model, cost, X, U, x_ref, u_ref, obstacles, valid, work, gr
 
 @inline_kernel
 def _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
-                  lu, u_tmp, gradient, shaped):
-    """:func:`costate_gradient_into` for one penalty form (``shaped``, a literal)."""
+                  lu, u_tmp, gradient, shaped, partials, kept):
+    """:func:`costate_gradient_into` for one penalty form (``shaped``, a literal; ``kept``,
+    a literal: the shaped penalty's partials read from ``partials``)."""
     N = U.shape[0]
     n = state_count(cost)
     m = input_count(cost)
     q, r, qf = weight_arrays(cost)
-    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next, shaped)
+    terminal_gradient(cost, qf, X, x_ref, obstacles, valid, N, lam_next, shaped, partials,
+                      kept)
     for k in range(N - 1, -1, -1):
-        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped)
+        stage_gradient(cost, q, r, X, U, x_ref, u_ref, obstacles, valid, k, lx, lu, shaped,
+                       partials, kept)
         # lam = A^T lam_next + dL/dx,  dV/du_k = B^T lam_next + dL/du
         model_vjp(model, X[k], U[k], lam_next, lam, u_tmp, A, B)
         for j in range(m):
@@ -226,14 +253,21 @@ def _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_ne
 def _costate_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
                     lx, lu, u_tmp, gradient):
     _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
-                  lu, u_tmp, gradient, True)
+                  lu, u_tmp, gradient, True, no_partials(), False)
+
+
+@kernel
+def _costate_shaped_kept(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A,
+                         B, lx, lu, u_tmp, partials, gradient):
+    _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
+                  lu, u_tmp, gradient, True, partials, True)
 
 
 @kernel
 def _costate_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
                     lx, lu, u_tmp, gradient):
     _costate_pass(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B, lx,
-                  lu, u_tmp, gradient, False)
+                  lu, u_tmp, gradient, False, no_partials(), False)
 
 
 @kernel
@@ -245,6 +279,20 @@ def costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam
     if is_shaped(cost):
         _costate_shaped(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
                         lx, lu, u_tmp, gradient)
+    else:
+        _costate_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
+                        lx, lu, u_tmp, gradient)
+
+
+@kernel
+def costate_gradient_kept_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam,
+                               lam_next, A, B, lx, lu, u_tmp, partials, gradient):
+    """:func:`costate_gradient_into` on the ``X`` and ``U`` of the last
+    :func:`rollout_cost_keeping`, reading the shaped penalty's partials it kept in
+    ``partials`` instead of evaluating the penalty again (the same bits, less work)."""
+    if is_shaped(cost):
+        _costate_shaped_kept(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next,
+                             A, B, lx, lu, u_tmp, partials, gradient)
     else:
         _costate_g_form(model, cost, X, U, x_ref, u_ref, obstacles, valid, lam, lam_next, A, B,
                         lx, lu, u_tmp, gradient)
@@ -463,12 +511,16 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     if not ok:
         value = nonfinite_start(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X)
         return value, 0, status, np.inf, (monotonic_ns() - start) * 1e-9
-    value = rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X)
+    # the shaped penalty's partials of the last rollout, read by the costate pass that
+    # follows it on the same trajectory
+    partials = np.empty((obstacles.shape[0], N + 1, 3))
+    value = rollout_cost_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X,
+                                 partials)
     pg_norm = np.inf
     if not np.isfinite(value):
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
-    costate_gradient_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
-                          costate_next, jac_a, jac_b, lx, lu, u_tmp, G)
+    costate_gradient_kept_into(model, cost, X, U, x_ref, u_ref, obstacles, valid, costate,
+                               costate_next, jac_a, jac_b, lx, lu, u_tmp, partials, G)
     if not all_finite(G):
         return value, 0, STATUS_NONFINITE, pg_norm, (monotonic_ns() - start) * 1e-9
     precondition = settings.preconditioner == PRECONDITIONER_DIAGONAL
@@ -547,8 +599,8 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
             for k in range(N):
                 for j in range(m):
                     work.U_trial[k, j] = U[k, j] + alpha * D[k, j]
-            trial = rollout_cost(model, cost, x0, work.U_trial, x_ref, u_ref, obstacles,
-                                 valid, work.X_trial)
+            trial = rollout_cost_keeping(model, cost, x0, work.U_trial, x_ref, u_ref,
+                                         obstacles, valid, work.X_trial, partials)
             if not np.isfinite(trial):
                 finite = False
                 break
@@ -565,9 +617,10 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
         if not accepted or slope >= 0.0:
             status = STATUS_LINE_SEARCH
             break
-        costate_gradient_into(model, cost, work.X_trial, work.U_trial, x_ref, u_ref,
-                              obstacles, valid, costate, costate_next, jac_a, jac_b, lx, lu,
-                              u_tmp, work.gradient_new)
+        # the accepted trial was the last rollout
+        costate_gradient_kept_into(model, cost, work.X_trial, work.U_trial, x_ref, u_ref,
+                                   obstacles, valid, costate, costate_next, jac_a, jac_b, lx,
+                                   lu, u_tmp, partials, work.gradient_new)
         if not all_finite(work.gradient_new):
             status = STATUS_NONFINITE
             break
