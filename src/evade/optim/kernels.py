@@ -492,6 +492,11 @@ def solve_projected_gradient(model, cost, settings, x0, x_ref, u_ref, obstacles,
     ``S^2`` of the direction and of the spectral step by :func:`diagonal_metric`,
     computed once at the start unless the start is already stationary; the
     stationarity test keeps ``S``.
+
+    Each rollout keeps the shaped penalty's partials (:func:`rollout_cost_keeping`), and
+    the costate pass on that rollout's trajectory reads them
+    (:func:`costate_gradient_kept_into`): the same results, to the bit, with the
+    penalty evaluated once per iteration.
     """
     start = monotonic_ns()
     N = U.shape[0]
