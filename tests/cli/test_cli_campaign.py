@@ -132,6 +132,7 @@ def test_bench_campaign_json(app):
     (["--set", "planner.horizon"], "--set"),
     (["--set", "bogeys.1.speed=5"], "--set bogeys.1.speed"),  # not every encounter has it
     (["--set", "bogeys.x.speed=5"], "--set bogeys.x.speed"),
+    (["--set", "bogeys=[]"], "--set bogeys"),  # no traffic: nothing to measure
 ])
 def test_campaign_set_bad_input_is_one_line(app, tmp_path, args, field):
     out = tmp_path / "c"

@@ -382,6 +382,10 @@ class ChangedSource:
             if parts[0] in FIXED_KEYS:
                 raise ConfigError(key, "cannot be changed in a campaign (each encounter has "
                                        "its own seed and name; --profile sets the profile)")
+            if parts == ["bogeys"] and isinstance(changes[key], list | tuple) and \
+                    not changes[key]:
+                raise ConfigError(key, "an empty list leaves every encounter without "
+                                       "traffic; a campaign needs at least one bogey")
             if fewest is not None and parts[0] == "bogeys" and len(parts) > 1 and \
                     parts[1].lstrip("-").isdigit() and not -fewest <= int(parts[1]) < fewest:
                 counts = (f"each has {fewest} bogey{'s' if fewest > 1 else ''}"
