@@ -202,7 +202,8 @@ def rollout_cost_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X, 
     """:func:`rollout_cost`, keeping the shaped penalty's partials in ``partials`` (I, N+1,
     3) for :func:`costate_gradient_kept_into` on this ``X`` and ``U``: the solver's
     rollouts, whose trajectory the costate pass visits next. With the paper's G form
-    nothing is kept (its partials cost less than storing them)."""
+    nothing is kept: its partials are a few products, with no power to save (not
+    measured)."""
     if is_shaped(cost):
         return _rollout_shaped_keeping(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X,
                                        partials)
