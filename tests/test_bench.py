@@ -127,3 +127,32 @@ def test_targets_without_the_solver_benchmark_are_not_measured():
     assert targets["speedup_equal_accuracy_N100"]["met"] == {"gradient": None, "ddp": None}
     assert targets["speedup_equal_accuracy_N100"]["met_any"] is None
     assert targets["time_growth_exponent"]["met_any"] is None
+
+
+def test_the_planner_split_by_kind_of_period_adds_up_to_the_planner():
+    # head-on enters EVASION and its critical periods within 9 s (the escape seeds run)
+    profile = bench.block_profile([builtin_scenario("head-on").with_changes(duration_s=9.0)])
+    by_period = profile["planner_by_period"]
+    assert set(by_period) == set(bench.PERIOD_KINDS)
+    assert sum(k["share_of_periods"] for k in by_period.values()) == pytest.approx(1.0)
+    for kind in ("normal", "evasion", "critical"):
+        assert by_period[kind]["share_of_periods"] > 0, kind
+        entry = by_period[kind]
+        assert entry["us_per_period"] == pytest.approx(
+            entry["solve_us_per_period"] + entry["outside_solve_us_per_period"])
+        assert entry["us_per_step"] == pytest.approx(
+            entry["share_of_periods"] * entry["us_per_period"])
+    # one host: the kinds add up to the planner's own figure
+    assert sum(k["us_per_step"] for k in by_period.values()) == pytest.approx(
+        profile["block_us_per_step"]["planner"], rel=1e-9)
+    assert by_period["critical"]["outside_solve_us_per_period"] > 0  # the seeds took time
+
+
+def test_a_kind_no_period_was_of_is_reported_empty():
+    table = bench._period_kind_table({"normal": np.array([4.0, 4e-5, 3e-5, 2.0]),
+                                      "evasion": np.zeros(4), "critical": np.zeros(4)})
+    assert table["normal"]["share_of_periods"] == 1.0
+    assert table["normal"]["us_per_period"] == pytest.approx(10.0)
+    assert table["normal"]["outside_solve_us_per_period"] == pytest.approx(2.5)
+    assert table["normal"]["iterations_mean"] == 0.5
+    assert table["evasion"]["us_per_period"] is None and table["evasion"]["us_per_step"] == 0.0

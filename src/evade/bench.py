@@ -454,6 +454,52 @@ def profile_encounters(n: int = 20, seed: int = 2026) -> list:
             for i in range(int(n))]
 
 
+PERIOD_KINDS = ("normal", "evasion", "critical")
+"""The kinds of planning period :func:`block_profile` splits the planner's time by: NORMAL,
+EVASION with the critical flag down, and EVASION with it up (the periods in which the
+daa profile's escape seeds run)."""
+
+
+def _add_period_kinds(by_kind: dict, rec, n_steps: int) -> None:
+    """Add the first ``n_steps`` periods of every host of ``rec`` to ``by_kind`` {kind:
+    [periods, strategy time s, solve time s, iterations]}."""
+    mode = np.asarray(rec.mode[:, :n_steps])
+    critical = np.asarray(rec.critical[:, :n_steps])
+    evading = mode == MODE_EVASION
+    masks = {"normal": ~evading, "evasion": evading & ~critical, "critical": evading & critical}
+    strategy = np.asarray(rec.strategy_time[:, :n_steps])
+    solve = np.asarray(rec.solve_time[:, :n_steps])
+    iterations = np.asarray(rec.iterations[:, :n_steps], dtype=float)
+    for kind, mask in masks.items():
+        by_kind[kind] += (np.count_nonzero(mask), float(np.sum(strategy[mask])),
+                          float(np.sum(solve[mask])), float(np.sum(iterations[mask])))
+
+
+def _period_kind_table(by_kind: dict) -> dict:
+    """{kind: share_of_periods, us_per_period (the strategy's time), solve_us_per_period
+    (the solver's own), outside_solve_us_per_period (the rest: tie-break, escape seeds),
+    iterations_mean, us_per_step (share times time: the kinds add up to the planner's
+    us per step when every step has one host)} from :func:`_add_period_kinds`; None
+    for a kind no period was of."""
+    total = sum(float(v[0]) for v in by_kind.values())
+    table = {}
+    for kind, (periods, strategy_s, solve_s, iterations) in by_kind.items():
+        if periods == 0:
+            table[kind] = {"share_of_periods": 0.0, "us_per_period": None,
+                           "solve_us_per_period": None, "outside_solve_us_per_period": None,
+                           "iterations_mean": None, "us_per_step": 0.0}
+            continue
+        table[kind] = {
+            "share_of_periods": periods / total,
+            "us_per_period": 1e6 * strategy_s / periods,
+            "solve_us_per_period": 1e6 * solve_s / periods,
+            "outside_solve_us_per_period": 1e6 * (strategy_s - solve_s) / periods,
+            "iterations_mean": iterations / periods,
+            "us_per_step": 1e6 * strategy_s / total,
+        }
+    return table
+
+
 def block_profile(scenarios) -> dict:
     """Where one closed-loop encounter-step's time goes, block by block [us per step].
 
@@ -483,6 +529,8 @@ def block_profile(scenarios) -> dict:
     -------
     dict
         ``block_us_per_step`` {block: us}, ``planner_share`` (of the timed step),
+        ``planner_by_period`` {kind of :data:`PERIOD_KINDS`: its share of the periods,
+        the planner's time per period, inside and outside the solve, the iterations},
         ``python_us_per_step`` {stage: us}, ``steps``, ``encounters``,
         ``fly_us_per_step``, ``timed_us_per_step``, ``single_core_steps_per_s`` (steps
         over the whole in-process cost: build, fly, results), ``identical_to_fly``,
@@ -505,6 +553,7 @@ def block_profile(scenarios) -> dict:
     strategy_ns = 0.0
     build_s = fly_s = timed_s = results_s = metrics_s = 0.0
     identical = True
+    by_kind = {kind: np.zeros(4) for kind in PERIOD_KINDS}
     for scenario in scenarios:
         t0 = time.perf_counter()
         loop = build_loop(scenario)
@@ -531,6 +580,7 @@ def block_profile(scenarios) -> dict:
                            0 if centralized else per_host, per_host if centralized else 0,
                            per_host, per_host, per_host, per_host, per_host, n_steps])
         strategy_ns += float(np.sum(timed.rec.strategy_time[:, :n_steps])) * 1e9
+        _add_period_kinds(by_kind, timed.rec, n_steps)
         steps += int(n_steps)
         build_s += t1 - t0
         fly_s += t2 - t1
@@ -554,6 +604,7 @@ def block_profile(scenarios) -> dict:
         "block_us_per_step": per_step,
         "blocks_us_per_step_total": timed_total,
         "planner_share": planner / timed_total if timed_total > 0 else None,
+        "planner_by_period": _period_kind_table(by_kind),
         "python_us_per_step": python,
         "fly_us_per_step": 1e6 * fly_s / steps,
         "timed_us_per_step": 1e6 * timed_s / steps,

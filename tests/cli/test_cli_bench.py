@@ -57,3 +57,17 @@ def test_block_profile_prints_as_a_table():
                     "profile": {"steps": 100, "identical_to_fly": True}})
     assert "where the time goes" in text and "400.000" in text
     assert "profile.identical_to_fly" in text and "encounter_steps_per_s" in text
+
+
+def test_the_planner_by_kind_of_period_prints_as_its_own_table():
+    kind = {"share_of_periods": 0.5, "us_per_period": 47.125, "solve_us_per_period": 40.0,
+            "outside_solve_us_per_period": 7.125, "iterations_mean": 3.83, "us_per_step": 23.5}
+    empty = {"share_of_periods": 0.0, "us_per_period": None, "solve_us_per_period": None,
+             "outside_solve_us_per_period": None, "iterations_mean": None, "us_per_step": 0.0}
+    text = _render({"n": 2, "block_us_per_step": {"planner": 23.5},
+                    "profile": {"steps": 100, "planner_by_period": {
+                        "normal": empty, "evasion": kind, "critical": empty}}})
+    assert "the planner by kind of period" in text
+    assert "evasion" in text and "47.1" in text and "3.83" in text and "n/a" in text
+    assert "profile.planner_by_period" not in text  # not flattened a second time
+    assert "profile.steps" in text

@@ -144,6 +144,17 @@ def _targets_table(targets: dict) -> Table:
     return _table("targets (issue 9)", ("target", "measured", "met"), rows, first="name")
 
 
+def _period_kind_table(by_period: dict) -> Table:
+    """The planner's time split by kind of period (``profile.planner_by_period``)."""
+    columns = (("share_of_periods", "share", 3), ("us_per_period", "us/period", 1),
+               ("solve_us_per_period", "solve", 1), ("outside_solve_us_per_period", "other", 1),
+               ("iterations_mean", "iters", 2), ("us_per_step", "us/step", 2))
+    rows = [(kind, *(fmt(entry.get(key), digits=digits) for key, _, digits in columns))
+            for kind, entry in by_period.items() if isinstance(entry, dict)]
+    return _table("the planner by kind of period", [label for _, label, _ in columns], rows,
+                  first="period")
+
+
 def bench_tables(results) -> list[Table]:
     """Readable tables of a benchmark result: the cases side by side, the per-solver
     closed loop, the equal-accuracy speed-ups, the scaling grid and its exponents, the
@@ -169,12 +180,17 @@ def bench_tables(results) -> list[Table]:
         tables.append(_table("where the time goes: us per encounter-step", ["us"], [
             (block, fmt(us, digits=3)) for block, us in results["block_us_per_step"].items()],
             first="block"))
+    profile = results.get("profile")
+    by_period = profile.get("planner_by_period") if isinstance(profile, dict) else None
+    if isinstance(by_period, dict):
+        tables.append(_period_kind_table(by_period))
+        profile = {k: v for k, v in profile.items() if k != "planner_by_period"}
     rest = {k: v for k, v in results.items() if k not in sections}
     if shown_cases:
         rest = {k: v for k, v in rest.items()
                 if not any(k in case and case[k] == v for case in cases.values())}
-    if isinstance(results.get("profile"), dict):
-        rest["profile"] = results["profile"]
+    if isinstance(profile, dict):
+        rest["profile"] = profile
     if rest:
         title = None if tables else "evade bench"
         extra = Table(title=title, show_header=not tables, box=None)
