@@ -114,6 +114,9 @@ def test_refly_one_encounter_reproduces_its_row(campaign):
     with pytest.raises(ConfigError) as error:
         scenario_for_encounter(campaign.path, 12345)
     assert error.value.field == "encounter"
+    # the message names what SEED is, with one of the file's own seeds
+    assert "not a row number" in str(error.value)
+    assert any(str(int(s)) in str(error.value) for s in table["seed"])
 
 
 def test_existing_results_are_never_replaced_silently(campaign):

@@ -237,7 +237,10 @@ def scenario_for_encounter(parquet_path, seed: int, avoidance: bool = True):
         if table.num_rows:
             found = table["scenario_json"][table.num_rows - 1].as_py()
     if found is None:
-        raise ConfigError("encounter", f"no encounter with seed {seed} in {file}")
+        example = read_parquet(sources[0], columns=["seed"])["seed"]
+        hint = (f" (SEED is a row's `seed` column, an encounter seed such as {example[0]}, "
+                "not a row number)") if len(example) else " (it holds no rows)"
+        raise ConfigError("encounter", f"no encounter with seed {seed} in {file}{hint}")
     scenario = scenario_from_dict(json.loads(found))
     if bool(avoidance) != scenario.avoidance:
         scenario = scenario.with_changes(avoidance=bool(avoidance))
