@@ -5,7 +5,10 @@ in about a second. numba keys a cached kernel by its own source file only, so a
 change to a kernel it calls in another file would go unnoticed; the cache
 folder is therefore named after a hash of the package's source
 (``~/.cache/evade/numba/<hash>``, or ``$EVADE_CACHE_DIR/<hash>``). A user's
-``NUMBA_CACHE_DIR`` takes precedence.
+``NUMBA_CACHE_DIR`` takes precedence. Every edit or upgrade compiles into a new folder,
+so the root keeps only the :data:`KEEP_CACHES` most recently used ones
+(:func:`prune_stale_caches`; never one used in the last day, never a user's
+``NUMBA_CACHE_DIR``).
 
 The hash leaves out the layer on top (:data:`TOP_LAYER`: the command line, the figures,
 the paper reproduction and the entry point). No kernel is in it, and nothing below
@@ -16,9 +19,14 @@ all again (several minutes).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
+import re
+import shutil
+import sys
+import time
 from pathlib import Path
 
 import numba
@@ -49,12 +57,82 @@ def _source_hash() -> str:
     return source_hash(Path(__file__).resolve().parent)
 
 
+KEEP_CACHES = 4
+"""How many kernel caches (one per package source hash, 30-240 MB each) the cache root
+keeps: the one in use and the most recently used others. Each edit of the package, and
+each upgrade, compiles into a new one; without a bound they pile up."""
+
+LAST_USED = ".last-used"
+"""Marker file whose modification time is when a process last used that cache."""
+
+_HASH_NAME = re.compile(r"[0-9a-f]{16}")
+
+
+def prune_stale_caches(root: Path, current: str, keep: int = KEEP_CACHES,
+                       spare_s: float = 86400.0, now: float | None = None) -> list[Path]:
+    """Remove the kernel caches under ``root`` beyond the ``keep`` most recently used.
+
+    Only folders named like a source hash (16 hex digits) are candidates, never the
+    ``current`` one, and never one used within ``spare_s`` seconds of ``now`` (another
+    process, another checkout, may be using it). "Used" is the modification time of its
+    :data:`LAST_USED` marker, or of the folder where it has none. Failures are ignored:
+    the cache is an optimisation. Returns the folders removed.
+    """
+    now = time.time() if now is None else now
+    try:
+        folders = [f for f in root.iterdir()
+                   if f.is_dir() and not f.is_symlink() and _HASH_NAME.fullmatch(f.name)]
+    except OSError:
+        return []
+
+    def last_used(folder: Path) -> float:
+        for path in (folder / LAST_USED, folder):
+            with contextlib.suppress(OSError):
+                return path.stat().st_mtime
+        return now
+
+    others = sorted((f for f in folders if f.name != current), key=last_used, reverse=True)
+    removed = []
+    for folder in others[max(keep - 1, 0):]:
+        if now - last_used(folder) < spare_s or not _holds_only_kernels(folder):
+            continue
+        shutil.rmtree(folder, ignore_errors=True)
+        removed.append(folder)
+    return removed
+
+
+def _holds_only_kernels(folder: Path) -> bool:
+    """True when every file under ``folder`` is a numba cache file or the marker (a
+    folder holding anything else is not ours to remove)."""
+    try:
+        return all(path.is_dir() or path.name == LAST_USED or path.suffix in (".nbi", ".nbc")
+                   for path in folder.rglob("*"))
+    except OSError:
+        return False
+
+
+def kernels_cached() -> bool:
+    """True when this interpreter has compiled kernels cached for this package source
+    (False: the first command compiles them, which takes minutes)."""
+    tag = f".py{sys.version_info.major}{sys.version_info.minor}.nbi"
+    folder = Path(numba.config.CACHE_DIR)
+    try:
+        return any(path.name.endswith(tag) for path in folder.rglob("*.nbi"))
+    except OSError:
+        return False
+
+
 def _configure_cache() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    root = os.environ.get("EVADE_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "evade", "numba")
-    numba.config.CACHE_DIR = os.path.join(root, _source_hash())
+        return  # the user's own folder: never pruned
+    root = Path(os.environ.get("EVADE_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "evade", "numba"))
+    current = _source_hash()
+    numba.config.CACHE_DIR = str(root / current)
+    with contextlib.suppress(OSError):
+        (root / current).mkdir(parents=True, exist_ok=True)
+        (root / current / LAST_USED).touch()
+        prune_stale_caches(root, current)
 
 
 _configure_cache()

@@ -13,7 +13,7 @@ from rich.table import Table
 
 from ..errors import ConfigError
 from .app import app
-from .common import EXIT_INTERNAL, CliError, dumps, fmt, reported
+from .common import EXIT_INTERNAL, CliError, dumps, fmt, note_first_compile, reported
 
 
 def flatten(value, prefix: str = "") -> list[tuple[str, str]]:
@@ -224,6 +224,7 @@ def bench(
                        EXIT_INTERNAL)
     status = Console(stderr=True)
     kwargs = {"quick": quick}
+    note_first_compile()
     try:
         if "progress" in inspect.signature(runner).parameters:
             kwargs["progress"] = lambda message: status.print(f"[dim]{message}[/]")
@@ -268,6 +269,7 @@ def bench_campaign_command(
         raise ConfigError("--n", "must be >= 2")
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "must be >= 1")
+    note_first_compile()
     results = campaign_benchmark(n, seed, workers=workers, scheduler=scheduler,
                                  progress=progress)
     if as_json:

@@ -26,6 +26,7 @@ from .common import (
     dumps,
     fmt,
     named_by_set,
+    note_first_compile,
     reported,
     resolve_scenario,
     safe_name,
@@ -200,6 +201,7 @@ def campaign(
     changes = set_changes(assignments, "a campaign")
     if changes:
         source = changed_source(source, distribution, profile, changes, seed)
+    note_first_compile()
     with OutputLock(out):  # held across the results, the aggregates and the figures
         result = run_campaign(distribution, n, seed, out_path=out / RESULTS_NAME,
                               workers=workers, scheduler=scheduler, resume=resume,
@@ -363,6 +365,7 @@ def sweep(
         raise CliError(f"--out: {folder} exists and is not a folder")
     nmac_t = parse_threshold(nmac, "--nmac")
     wc_t = parse_threshold(well_clear, "--well-clear")
+    note_first_compile()
     with named_by_set(grid):  # a grid point the scenario refuses names its key
         frame = run_sweep(base_scenario, grid, out_path=folder / SWEEP_NAME, workers=workers,
                           scheduler=scheduler, progress=progress, pair=pair,

@@ -236,6 +236,22 @@ def metrics_table(name: str, metrics: dict) -> Table:
     return table
 
 
+def note_first_compile(stream=None) -> None:
+    """One line on a terminal's stderr when this build's kernels are not compiled yet, so
+    that the first command after an install or an edit (minutes of compiling) does not
+    look hung. Not on a pipe or a file: there stderr is the one-line error contract's."""
+    import numba
+
+    from .. import _jit
+
+    stream = sys.stderr if stream is None else stream
+    if not (getattr(stream, "isatty", None) and stream.isatty()) or _jit.kernels_cached():
+        return
+    stream.write("evade: compiling the numba kernels for this build (first use: several "
+                 f"minutes; then cached in {numba.config.CACHE_DIR})\n")
+    stream.flush()
+
+
 def report(message: str, code: int) -> int:
     """Write ``error: <message>`` as one line to stderr; return ``code``."""
     sys.stderr.write(f"error: {one_line(message)}\n")

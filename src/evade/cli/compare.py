@@ -10,7 +10,7 @@ import typer
 
 from ..errors import ConfigError
 from .app import app
-from .common import dumps, fmt, reported, resolve_scenario
+from .common import dumps, fmt, note_first_compile, reported, resolve_scenario
 
 
 def compare_table(title: str, rows: list[dict]):
@@ -120,6 +120,7 @@ def compare(
 
         source = model_source_option(ctx, model, profile, None, out)
     base = resolve_scenario(scenario) if scenario is not None else None
+    note_first_compile()
     with OutputLock(out):
         result = run_compare(names, n, seed, scenario=base, distribution=distribution,
                              out_path=out / RESULTS_NAME, workers=workers,

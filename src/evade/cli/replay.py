@@ -19,7 +19,7 @@ import typer
 
 from ..errors import ConfigError
 from .app import app
-from .common import CliError, dumps, fmt, reported, safe_name
+from .common import CliError, dumps, fmt, note_first_compile, reported, safe_name
 
 
 def _side_rows(summary: dict):
@@ -124,6 +124,7 @@ def replay(
     if folder.exists() and not folder.is_dir():
         raise CliError(f"--out: {folder} exists and is not a folder")
     console = Console(stderr=True)
+    note_first_compile()
     if source.is_dir():
         report = _replay_directory(source, folder, options, seed=seed, workers=workers,
                                    overwrite=overwrite, figures=figures, progress=progress,

@@ -12,7 +12,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from .app import app
-from .common import dumps, fmt, reported
+from .common import dumps, fmt, note_first_compile, reported
 
 
 @app.command()
@@ -30,6 +30,7 @@ def reproduce(
     from ..reproduce import reproduce as run_all
 
     console = Console(stderr=True)
+    note_first_compile()
     with Progress("[progress.description]{task.description}", BarColumn(),
                   MofNCompleteColumn(), TimeRemainingColumn(), console=console) as bar:
         task = bar.add_task("flying", total=None)

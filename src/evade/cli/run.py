@@ -20,6 +20,7 @@ from .common import (
     fmt,
     metrics_table,
     named_by_set,
+    note_first_compile,
     reported,
     resolve_scenario,
     safe_name,
@@ -103,6 +104,7 @@ def run(
     if daa is not None and (daa.suffix.lower() != ".daa" or daa.is_dir()):
         raise ConfigError("--daa", f"{daa}: give a file name ending in .daa")
 
+    note_first_compile()
     result = simulate(spec, record_plans=plans)
 
     # write as soon as the run ends, cheapest and most important first
