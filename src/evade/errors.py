@@ -20,6 +20,28 @@ def real_number(field: str, value) -> float:
                                  "float") from None
 
 
+def close_key_hint(key, known) -> str:
+    """A hint for a mistyped ``key``, to append to an "unknown key" reason.
+
+    `` (did you mean X?)`` names the known key closest to ``key`` (by
+    :func:`difflib.get_close_matches`, or one that contains ``key`` or is contained in
+    it); when none is close, `` (known here: a, b, ...)`` lists them all. Empty when
+    ``known`` is empty.
+    """
+    import difflib
+
+    key = str(key)
+    known = sorted(str(k) for k in known)
+    if not known:
+        return ""
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    if not close and key:
+        close = [k for k in known if key in k or k in key][:1]
+    if close:
+        return f" (did you mean {close[0]}?)"
+    return f" (known here: {', '.join(known)})"
+
+
 class ConfigError(EvadeError, ValueError):
     """A setting, scenario file or argument is invalid.
 

@@ -278,6 +278,8 @@ def test_toml_syntax_error_says_toml(tmp_path):
     (["run", "head-on", "--set", "planner.horizon=0"], "--set planner.horizon"),
     (["run", "head-on", "--set", "bogeys.3.speed=5"], "--set bogeys.3.speed: index 3"),
     (["run", "head-on", "--set", "nosuch.key=1"], "--set nosuch.key: unknown scenario field"),
+    (["run", "head-on", "--set", "sensor.range=80"],
+     "--set sensor.range: unknown scenario field (did you mean max_range?)"),
     (["run", "head-on", "--set", "bogeys.0.speed=2,5"], "one value per key in a run"),
     (["run", "head-on", "--set", "sensor.profile=radar"], "--set sensor.profile"),
     (["run", "head-on", "--set", "planner.horizon"], "--set: expected KEY="),

@@ -370,3 +370,38 @@ def test_with_changes_follows_lists_and_leaves_the_original():
         with pytest.raises(ConfigError) as info:
             base.with_changes(**{key: 1.0})
         assert info.value.field == key and info.value.reason == reason
+
+
+@pytest.mark.parametrize(("data", "field", "reason"), [
+    ({"duration": 20}, "duration", "unknown key (did you mean duration_s?)"),
+    ({"host": {"speed": 3}}, "host.speed", "unknown key (did you mean cruise_speed?)"),
+    ({"sensor": {"profil": "laser"}}, "sensor.profil", "unknown key (did you mean profile?)"),
+    ({"bogeys": [{"speed": 3, "incident_angle": 5}]}, "bogeys.0.incident_angle",
+     "unknown key (did you mean incident_angle_deg?)"),
+    ({"hosts": [{"altitud": 12}]}, "hosts.0.altitud", "unknown key (did you mean altitude?)"),
+    ({"bogeys": [{"speed": 3, "motion": [{"kind": "turn", "turn_rate_deg_s": 1,
+                                          "duration_s": 2, "durat": 2}]}]},
+     "bogeys.0.motion.0.durat", "unknown key (did you mean duration_s?)"),
+    ({"host": {"track": {"path": "x.csv", "zzz": 1}}}, "host.track.zzz",
+     "unknown key (known here: aircraft, interpolation, origin, path, time_offset_s)"),
+])
+def test_an_unknown_key_is_answered_with_the_nearest_known_one(data, field, reason):
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict(data)
+    assert info.value.field == field and info.value.reason == reason
+
+
+def test_a_model_built_directly_hints_its_own_keys():
+    with pytest.raises(ConfigError) as info:
+        schema.HostSpec(altitud=12.0)
+    assert str(info.value) == "altitud: unknown key (did you mean altitude?)"
+
+
+def test_a_changed_key_that_does_not_exist_is_answered_with_the_nearest_one():
+    base = builtin_scenario("head-on")
+    for key, reason in (("duration", "unknown scenario field (did you mean duration_s?)"),
+                        ("planner.horizn", "unknown scenario field (did you mean horizon?)"),
+                        ("bogey.0.speed", "unknown scenario field (did you mean bogeys?)")):
+        with pytest.raises(ConfigError) as info:
+            base.with_changes(**{key: 1.0})
+        assert info.value.field == key and info.value.reason == reason

@@ -321,6 +321,8 @@ def test_truth_table_rejects_bad_arguments(args, field):
     ([{"kind": "climb", "vertical_speed_mps": 1.0, "start_s": -2.0}], "motion.0.start_s",
      "greater than or equal"),
     ([{"kind": "straight", "speed": 3.0}], "motion.0.speed", "unknown key"),
+    ([{"kind": "turn", "turn_rate_deg_s": 3.0, "duration_s": 1.0, "durat": 1.0}],
+     "motion.0.durat", "did you mean duration_s?"),
     ([{"kind": "waypoints", "waypoints": []}], "motion.0.waypoints", "at least 1"),
     ([{"kind": "waypoints", "waypoints": [[0.0, 1.0, float("inf")]]}],
      "motion.0.waypoints.0.2", "finite"),

@@ -35,6 +35,7 @@ import math
 import numbers
 import os
 import tomllib
+import typing
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -50,7 +51,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from ..errors import ConfigError
+from ..errors import ConfigError, close_key_hint
 from ..traffic.motion import MotionSequence
 
 # --- limits (README, "Bad input"): far beyond any real encounter, but they bound the
@@ -157,7 +158,7 @@ class _Strict(BaseModel):
         try:
             super().__init__(**data)
         except ValidationError as error:
-            raise _describe(error) from None
+            raise _describe(error, type(self)) from None
 
 
 # --- host.track (a time-parameterised course: evade.course.track_course) -------------
@@ -532,7 +533,8 @@ def set_path(data: dict, key: str, value) -> None:
                     walk(node[i], depth + 1, f"{where}.{i}")
             return
         if not isinstance(node, dict) or part not in node:
-            raise ConfigError(key, "unknown scenario field")
+            raise ConfigError(key, "unknown scenario field"
+                              + (close_key_hint(part, node) if isinstance(node, dict) else ""))
         if last:
             node[part] = copy.deepcopy(value)
         else:
@@ -556,16 +558,44 @@ def _printable(part) -> str:
     return text
 
 
-def _describe(error: ValidationError) -> ConfigError:
+def _models_in(annotation) -> list[type[BaseModel]]:
+    """The pydantic models an annotation holds, through Annotated, unions, lists and
+    tuples."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [model for arg in typing.get_args(annotation) for model in _models_in(arg)]
+
+
+def _known_keys(model: type[BaseModel] | None, path) -> list[str]:
+    """The field names allowed at ``path`` (a validation error's location less its last
+    part) inside ``model``; empty when the path cannot be followed."""
+    models = [model] if model is not None else []
+    for part in path:
+        if isinstance(part, int):
+            continue  # a list index: the item models are already the candidates
+        found = []
+        for candidate in models:
+            if part in candidate.model_fields:
+                found += _models_in(candidate.model_fields[part].annotation)
+            elif "kind" in candidate.model_fields and \
+                    typing.get_args(candidate.model_fields["kind"].annotation) == (part,):
+                found.append(candidate)  # a discriminated union's tag (motion segments)
+        models = found
+    return sorted({name for candidate in models for name in candidate.model_fields})
+
+
+def _describe(error: ValidationError, model: type[BaseModel] | None = None) -> ConfigError:
     first = error.errors()[0]
     loc = list(first["loc"])
+    raw_loc = list(loc)
     # a discriminated union (motion segments) adds its tag to the location: drop it
     loc = [p for i, p in enumerate(loc)
            if not (p in _MOTION_KINDS and i > 0 and isinstance(loc[i - 1], int))]
     location = ".".join(_printable(p) for p in loc) or "scenario"
     message = first["msg"]
     if first["type"] == "extra_forbidden":
-        message = "unknown key"
+        message = "unknown key" + (close_key_hint(raw_loc[-1], _known_keys(model, raw_loc[:-1]))
+                                   if raw_loc else "")
     elif first["type"] == "missing":
         message = "missing required field"
     elif message.startswith("Value error, "):
@@ -603,7 +633,7 @@ def scenario_from_dict(data: dict) -> Scenario:
     try:
         return Scenario.model_validate(data)
     except ValidationError as error:
-        raise _describe(error) from None
+        raise _describe(error, Scenario) from None
     except RecursionError:
         raise ConfigError("scenario", "nested too deeply") from None
 

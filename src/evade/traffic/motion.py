@@ -90,7 +90,7 @@ from pydantic import (
 )
 
 from .._jit import kernel
-from ..errors import ConfigError
+from ..errors import ConfigError, close_key_hint
 
 GUIDANCE_STEP_S = 0.02
 """Update period of the waypoint guidance law [s]."""
@@ -269,12 +269,14 @@ def parse_motions(data, field: str = "motion") -> list:
     except ValidationError as error:
         first = error.errors()[0]
         loc = list(first["loc"])
+        kind = None
         if len(loc) > 1 and isinstance(loc[0], int) and loc[1] in _KINDS:
-            del loc[1]  # pydantic puts the discriminator value in a tagged union's location
+            kind = loc.pop(1)  # pydantic puts the discriminator value in a tagged union's location
         location = ".".join([field, *(str(p) for p in loc)])
         message = first["msg"]
         if first["type"] == "extra_forbidden":
-            message = "unknown key"
+            known = _SEGMENT_BY_KIND[kind].model_fields if kind and len(loc) == 2 else ()
+            message = "unknown key" + close_key_hint(loc[-1], known)
         elif first["type"] == "missing":
             message = "missing required field"
         elif message.startswith("Value error, "):
@@ -286,6 +288,9 @@ def parse_motions(data, field: str = "motion") -> list:
 
 
 _KINDS = {"straight", "turn", "climb", "speed_change", "waypoints", "recorded"}
+_SEGMENT_BY_KIND = {"straight": StraightMotion, "turn": TurnMotion, "climb": ClimbMotion,
+                    "speed_change": SpeedChangeMotion, "waypoints": WaypointsMotion,
+                    "recorded": RecordedMotion}
 
 
 # ----------------------------------------------------------------------------- truth tables
