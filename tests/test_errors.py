@@ -21,3 +21,13 @@ def test_the_hint_names_the_closest_key_or_lists_them(typed, known, hint):
 
 def test_an_empty_key_gets_the_list_not_a_match_of_every_key():
     assert close_key_hint("", ["a", "b"]) == " (known here: a, b)"
+
+
+def test_a_letter_or_two_is_not_matched_by_containment():
+    assert close_key_hint("a", ["approach-2", "head-on"]) == " (known here: approach-2, head-on)"
+
+
+def test_without_the_list_only_a_close_key_is_named():
+    assert close_key_hint("headon", ["head-on", "three-bogeys"], list_known=False) == \
+        " (did you mean head-on?)"
+    assert close_key_hint("zzz", ["head-on"], list_known=False) == ""

@@ -20,13 +20,14 @@ def real_number(field: str, value) -> float:
                                  "float") from None
 
 
-def close_key_hint(key, known) -> str:
+def close_key_hint(key, known, *, list_known: bool = True) -> str:
     """A hint for a mistyped ``key``, to append to an "unknown key" reason.
 
     `` (did you mean X?)`` names the known key closest to ``key`` (by
     :func:`difflib.get_close_matches`, or one that contains ``key`` or is contained in
-    it); when none is close, `` (known here: a, b, ...)`` lists them all. Empty when
-    ``known`` is empty.
+    it); when none is close, `` (known here: a, b, ...)`` lists them all (unless
+    ``list_known`` is false). Empty when ``known`` is empty or nothing is close and
+    nothing is to be listed.
     """
     import difflib
 
@@ -35,11 +36,11 @@ def close_key_hint(key, known) -> str:
     if not known:
         return ""
     close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-    if not close and key:
+    if not close and len(key) >= 3:  # a containing key, not for a letter or two
         close = [k for k in known if key in k or k in key][:1]
     if close:
         return f" (did you mean {close[0]}?)"
-    return f" (known here: {', '.join(known)})"
+    return f" (known here: {', '.join(known)})" if list_known else ""
 
 
 class ConfigError(EvadeError, ValueError):

@@ -273,6 +273,7 @@ def test_toml_syntax_error_says_toml(tmp_path):
 
 @pytest.mark.parametrize(("args", "field"), [
     (["run", "no-such-scenario"], "scenario: unknown scenario 'no-such-scenario'"),
+    (["run", "headon"], "scenario: unknown scenario 'headon' (did you mean head-on?); see"),
     (["run", "missing.toml"], "missing.toml: file not found"),
     (["run", "head-on", "--seed", "-1"], "seed"),
     (["run", "head-on", "--set", "planner.horizon=0"], "--set planner.horizon"),

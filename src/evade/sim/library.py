@@ -7,7 +7,7 @@ sensor's range; the run lasts until 20 s after the unavoided closest approach.
 
 from __future__ import annotations
 
-from ..errors import ConfigError
+from ..errors import ConfigError, close_key_hint
 from .scenario import Scenario, scenario_from_dict
 
 _CRUISE = 3.0  # m/s, paper
@@ -159,5 +159,6 @@ def builtin_names() -> list[str]:
 def builtin_scenario(name: str) -> Scenario:
     """The built-in scenario ``name`` (ConfigError if unknown)."""
     if name not in BUILTIN:
-        raise ConfigError("scenario", f"unknown scenario {name!r}; see `evade scenarios`")
+        hint = close_key_hint(name, BUILTIN, list_known=False)
+        raise ConfigError("scenario", f"unknown scenario {name!r}{hint}; see `evade scenarios`")
     return scenario_from_dict(BUILTIN[name])
