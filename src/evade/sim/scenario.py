@@ -52,7 +52,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from ..errors import ConfigError, close_key_hint
-from ..traffic.motion import MotionSequence
+from ..traffic.motion import MOTION_KINDS, MotionSequence
 
 # --- limits (README, "Bad input"): far beyond any real encounter, but they bound the
 # memory and time of a run and keep every product of two values finite
@@ -546,9 +546,6 @@ def set_path(data: dict, key: str, value) -> None:
     walk(data, 0, "")
 
 
-_MOTION_KINDS = ("straight", "turn", "climb", "speed_change", "waypoints", "recorded")
-
-
 def _printable(part) -> str:
     """One part of a field's location as it appears in an error line: a key with control
     characters or of more than 60 characters (an unknown key is echoed) is quoted and cut."""
@@ -590,7 +587,7 @@ def _describe(error: ValidationError, model: type[BaseModel] | None = None) -> C
     raw_loc = list(loc)
     # a discriminated union (motion segments) adds its tag to the location: drop it
     loc = [p for i, p in enumerate(loc)
-           if not (p in _MOTION_KINDS and i > 0 and isinstance(loc[i - 1], int))]
+           if not (p in MOTION_KINDS and i > 0 and isinstance(loc[i - 1], int))]
     location = ".".join(_printable(p) for p in loc) or "scenario"
     message = first["msg"]
     if first["type"] == "extra_forbidden":

@@ -270,7 +270,7 @@ def parse_motions(data, field: str = "motion") -> list:
         first = error.errors()[0]
         loc = list(first["loc"])
         kind = None
-        if len(loc) > 1 and isinstance(loc[0], int) and loc[1] in _KINDS:
+        if len(loc) > 1 and isinstance(loc[0], int) and loc[1] in MOTION_KINDS:
             kind = loc.pop(1)  # pydantic puts the discriminator value in a tagged union's location
         location = ".".join([field, *(str(p) for p in loc)])
         message = first["msg"]
@@ -287,10 +287,11 @@ def parse_motions(data, field: str = "motion") -> list:
         raise ConfigError(location, message) from None
 
 
-_KINDS = {"straight", "turn", "climb", "speed_change", "waypoints", "recorded"}
 _SEGMENT_BY_KIND = {"straight": StraightMotion, "turn": TurnMotion, "climb": ClimbMotion,
                     "speed_change": SpeedChangeMotion, "waypoints": WaypointsMotion,
                     "recorded": RecordedMotion}
+MOTION_KINDS = tuple(_SEGMENT_BY_KIND)
+"""The ``kind`` of each motion segment (pydantic also puts it in an error's location)."""
 
 
 # ----------------------------------------------------------------------------- truth tables
