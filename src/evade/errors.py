@@ -43,6 +43,39 @@ def close_key_hint(key, known, *, list_known: bool = True) -> str:
     return f" (known here: {', '.join(known)})" if list_known else ""
 
 
+def _models_in(annotation) -> list:
+    """The pydantic models an annotation holds, through Annotated, unions, lists and
+    tuples."""
+    import typing
+
+    from pydantic import BaseModel
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [model for arg in typing.get_args(annotation) for model in _models_in(arg)]
+
+
+def known_keys(annotation, path) -> list[str]:
+    """The field names allowed at ``path`` (a pydantic validation error's location less
+    its last part) inside the schema ``annotation`` (a model, or a type holding models);
+    empty when the path cannot be followed."""
+    import typing
+
+    models = _models_in(annotation)
+    for part in path:
+        if isinstance(part, int):
+            continue  # a list index: the item models are already the candidates
+        found = []
+        for candidate in models:
+            if part in candidate.model_fields:
+                found += _models_in(candidate.model_fields[part].annotation)
+            elif "kind" in candidate.model_fields and \
+                    typing.get_args(candidate.model_fields["kind"].annotation) == (part,):
+                found.append(candidate)  # a discriminated union's tag (motion segments)
+        models = found
+    return sorted({name for candidate in models for name in candidate.model_fields})
+
+
 class ConfigError(EvadeError, ValueError):
     """A setting, scenario file or argument is invalid.
 

@@ -35,7 +35,6 @@ import math
 import numbers
 import os
 import tomllib
-import typing
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -51,7 +50,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from ..errors import ConfigError, close_key_hint
+from ..errors import ConfigError, close_key_hint, known_keys
 from ..traffic.motion import MOTION_KINDS, MotionSequence
 
 # --- limits (README, "Bad input"): far beyond any real encounter, but they bound the
@@ -555,33 +554,7 @@ def _printable(part) -> str:
     return text
 
 
-def _models_in(annotation) -> list[type[BaseModel]]:
-    """The pydantic models an annotation holds, through Annotated, unions, lists and
-    tuples."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    return [model for arg in typing.get_args(annotation) for model in _models_in(arg)]
-
-
-def _known_keys(model: type[BaseModel] | None, path) -> list[str]:
-    """The field names allowed at ``path`` (a validation error's location less its last
-    part) inside ``model``; empty when the path cannot be followed."""
-    models = [model] if model is not None else []
-    for part in path:
-        if isinstance(part, int):
-            continue  # a list index: the item models are already the candidates
-        found = []
-        for candidate in models:
-            if part in candidate.model_fields:
-                found += _models_in(candidate.model_fields[part].annotation)
-            elif "kind" in candidate.model_fields and \
-                    typing.get_args(candidate.model_fields["kind"].annotation) == (part,):
-                found.append(candidate)  # a discriminated union's tag (motion segments)
-        models = found
-    return sorted({name for candidate in models for name in candidate.model_fields})
-
-
-def _describe(error: ValidationError, model: type[BaseModel] | None = None) -> ConfigError:
+def _describe(error: ValidationError, model: type[BaseModel]) -> ConfigError:
     first = error.errors()[0]
     loc = list(first["loc"])
     raw_loc = list(loc)
@@ -591,8 +564,7 @@ def _describe(error: ValidationError, model: type[BaseModel] | None = None) -> C
     location = ".".join(_printable(p) for p in loc) or "scenario"
     message = first["msg"]
     if first["type"] == "extra_forbidden":
-        message = "unknown key" + (close_key_hint(raw_loc[-1], _known_keys(model, raw_loc[:-1]))
-                                   if raw_loc else "")
+        message = "unknown key" + close_key_hint(raw_loc[-1], known_keys(model, raw_loc[:-1]))
     elif first["type"] == "missing":
         message = "missing required field"
     elif message.startswith("Value error, "):

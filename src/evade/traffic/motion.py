@@ -90,7 +90,7 @@ from pydantic import (
 )
 
 from .._jit import kernel
-from ..errors import ConfigError, close_key_hint
+from ..errors import ConfigError, close_key_hint, known_keys
 
 GUIDANCE_STEP_S = 0.02
 """Update period of the waypoint guidance law [s]."""
@@ -269,14 +269,14 @@ def parse_motions(data, field: str = "motion") -> list:
     except ValidationError as error:
         first = error.errors()[0]
         loc = list(first["loc"])
-        kind = None
+        raw_loc = list(loc)
         if len(loc) > 1 and isinstance(loc[0], int) and loc[1] in MOTION_KINDS:
-            kind = loc.pop(1)  # pydantic puts the discriminator value in a tagged union's location
+            del loc[1]  # pydantic puts the discriminator value in a tagged union's location
         location = ".".join([field, *(str(p) for p in loc)])
         message = first["msg"]
         if first["type"] == "extra_forbidden":
-            known = _SEGMENT_BY_KIND[kind].model_fields if kind and len(loc) == 2 else ()
-            message = "unknown key" + close_key_hint(loc[-1], known)
+            message = "unknown key" + close_key_hint(
+                raw_loc[-1], known_keys(MotionSequence, raw_loc[:-1]))
         elif first["type"] == "missing":
             message = "missing required field"
         elif message.startswith("Value error, "):
@@ -287,10 +287,7 @@ def parse_motions(data, field: str = "motion") -> list:
         raise ConfigError(location, message) from None
 
 
-_SEGMENT_BY_KIND = {"straight": StraightMotion, "turn": TurnMotion, "climb": ClimbMotion,
-                    "speed_change": SpeedChangeMotion, "waypoints": WaypointsMotion,
-                    "recorded": RecordedMotion}
-MOTION_KINDS = tuple(_SEGMENT_BY_KIND)
+MOTION_KINDS = ("straight", "turn", "climb", "speed_change", "waypoints", "recorded")
 """The ``kind`` of each motion segment (pydantic also puts it in an error's location)."""
 
 
