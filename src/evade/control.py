@@ -45,8 +45,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from ._jit import kernel
 from .vehicles.base import model_project
@@ -63,6 +61,8 @@ def lqr_gain(A, B, Q, R) -> np.ndarray:
     B = np.asarray(B, dtype=float)
     Q = np.asarray(Q, dtype=float)
     R = np.asarray(R, dtype=float)
+    import scipy.linalg  # here, not at the top: a run whose gain is cached never needs scipy
+
     P = scipy.linalg.solve_discrete_are(A, B, Q, R)
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
@@ -162,6 +162,8 @@ def output_feedback_cost(K, A, B, C, Q, R, X0):
     Ac = A - B @ K @ C
     if spectral_radius(Ac) >= 1.0:
         return np.inf, np.zeros_like(K)
+    import scipy.linalg
+
     CQC = C.T @ (Q + K.T @ R @ K) @ C
     P = scipy.linalg.solve_discrete_lyapunov(Ac.T, CQC)
     S = scipy.linalg.solve_discrete_lyapunov(Ac, X0)
@@ -187,6 +189,8 @@ def output_feedback_lqr_gain(A, B, C, Q, R, X0, K0, maxiter: int = 5000) -> np.n
         if not np.isfinite(J):
             return 1e300, np.zeros(k.size)
         return J, g.ravel()
+
+    import scipy.optimize
 
     result = scipy.optimize.minimize(fun, K0.ravel(), jac=True, method="L-BFGS-B",
                                      options={"maxiter": maxiter, "gtol": 1e-10,

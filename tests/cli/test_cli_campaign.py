@@ -83,6 +83,20 @@ def test_campaign_bad_input_is_one_line(app, tmp_path, args, field):
     _one_line_error(result, field)
 
 
+@pytest.mark.parametrize("names, reason", [
+    ("mpc,orcaa", "unknown strategy 'orcaa' (did you mean orca?) (known: "),
+    ("mpc,zzz", "unknown strategy 'zzz' (known: "),
+    (" , ", "name at least one strategy"),
+])
+def test_compare_names_a_bad_strategy_on_its_option(app, tmp_path, names, reason):
+    out = tmp_path / "c"
+    result = runner.invoke(app, ["compare", "--strategies", names, "--n", "2", "--out",
+                                 str(out), "--no-progress"])
+    _one_line_error(result, "--strategies")
+    assert result.stderr.startswith(f"error: --strategies: {reason}"), result.stderr
+    assert not out.exists()  # refused before anything is written
+
+
 def test_sweep_rows_and_json(app, tmp_path):
     out = tmp_path / "sweep"
     result = runner.invoke(app, ["sweep", "head-on", "--set", "bogeys.0.speed=5,15",

@@ -1,6 +1,7 @@
 """The second-order solver (control-limited iLQR / DDP): its model kernels against finite
 differences and their dense fallbacks, its optimum against the gradient method, a user's
-model without the optional kernels, and the per-step input QP on the acceleration disk.
+model without the optional kernels against IPOPT, and the per-step input QP on the
+acceleration disk.
 
 The optimum against IPOPT on the eight encounter states of ``test_reference.py`` is in
 ``test_reference_solvers.py``; the stop statuses of both solvers are in ``test_status.py``.
@@ -12,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
-from numba import njit
+from user_models import DiskIntegrator
 
 from evade._jit import kernel
 from evade.cost import CostWeights, build_cost
@@ -35,7 +36,7 @@ from evade.optim.ddp import (
 )
 from evade.optim.kernels import projected_gradient_norm
 from evade.supervisor import EVASION_WEIGHTS, NORMAL_WEIGHTS
-from evade.vehicles.base import VehicleModel, register_planning_model
+from evade.vehicles.base import register_planning_model
 from evade.vehicles.planning import (
     RotorcraftPlanningModel,
     rotorcraft_jacobians,
@@ -278,63 +279,13 @@ def test_fallback_expansion_and_tangent_match_the_registered_kernels():
     np.testing.assert_array_equal(numerical[2], np.zeros((4, 4)))  # curvature left out
 
 
-def test_a_model_without_the_optional_kernels_reaches_the_same_optimum():
-    problem, x0 = encounter(60)
-    bare_problem, _ = encounter(60, model=BARE)
-    fast = solve_trajectory(problem, x0, problem.u_ref, default_settings(**TIGHT), "ddp")
-    bare = solve_trajectory(bare_problem, x0, bare_problem.u_ref, default_settings(**TIGHT),
-                            "ddp")
-    assert fast.status_name == "converged" and bare.status_name == "converged"
-    assert bare.cost == pytest.approx(fast.cost, rel=1e-9)
-    np.testing.assert_allclose(bare.u, fast.u, atol=1e-5)
+def test_ddp_on_a_user_model_without_the_optional_kernels_reaches_ipopts_optimum():
+    casadi = pytest.importorskip("casadi")
+    from evade.optim.reference import ipopt_reference_available, solve_reference
 
-
-class _BoxIntegratorParams(NamedTuple):
-    dt: float
-    limit: float
-
-
-@njit(cache=True)
-def _box_step(p, x, u, out):
-    for a in range(3):
-        out[a] = x[a] + p.dt * x[3 + a]
-        out[3 + a] = x[3 + a] + p.dt * u[a]
-
-
-@njit(cache=True)
-def _box_jacobians(p, x, u, A, B):
-    A[:, :] = 0.0
-    B[:, :] = 0.0
-    for i in range(6):
-        A[i, i] = 1.0
-    for a in range(3):
-        A[a, 3 + a] = p.dt
-        B[3 + a, a] = p.dt
-
-
-@njit(cache=True)
-def _box_project(p, u):
-    for a in range(3):
-        u[a] = min(max(u[a], -p.limit), p.limit)
-
-
-register_planning_model(_BoxIntegratorParams, step=_box_step, jacobians=_box_jacobians,
-                        project=_box_project)
-
-
-class BoxIntegrator(VehicleModel):
-    """A double integrator with box-bounded accelerations and no optional kernels."""
-
-    state_names = ("x", "y", "z", "vx", "vy", "vz")
-    input_names = ("ax", "ay", "az")
-    heading_index = None
-    params = _BoxIntegratorParams(dt=0.05, limit=1.5)
-    u_min = np.full(3, -1.5)
-    u_max = np.full(3, 1.5)
-
-
-def test_ddp_and_gradient_agree_on_a_box_constrained_user_model():
-    model = BoxIntegrator()
+    if not ipopt_reference_available():  # pragma: no cover - casadi without IPOPT
+        pytest.skip(f"casadi {casadi.__version__} has no IPOPT")
+    model = DiskIntegrator()
     N = 40
     x_ref = np.zeros((N + 1, 6))
     x_ref[:, 0] = np.arange(N + 1) * 0.15
@@ -343,17 +294,20 @@ def test_ddp_and_gradient_agree_on_a_box_constrained_user_model():
     obstacles = np.zeros((1, N + 1, 3))
     obstacles[0, :, 0] = 4.0 - np.arange(N + 1) * 0.3
     obstacles[0, :, 1] = 0.4
-    obstacles[0, :, 2] = 10.0
+    obstacles[0, :, 2] = 10.2
     cost = build_cost(model, CostWeights(input=(0.05, 0.05, 0.05), proximity_gain=200.0))
     problem = OptimalControlProblem.build(model, cost, x_ref, obstacles=obstacles)
     x0 = np.array([0.0, 0.0, 10.0, 3.0, 0.0, 0.0])
     ddp = solve_trajectory(problem, x0, settings=default_settings(**TIGHT), solver="ddp")
-    gradient = solve_trajectory(problem, x0, settings=default_settings(
-        **dict(TIGHT, max_iterations=200000)))
-    assert ddp.status_name == "converged"
-    assert np.any(np.abs(ddp.u) >= 1.5 - 1e-12)  # the bounds are active at the optimum
-    assert ddp.cost == pytest.approx(gradient.cost, rel=1e-8)
-    assert ddp.iterations < gradient.iterations
+    ipopt = solve_reference(problem, x0)
+    assert ddp.status_name == "converged" and ipopt.success
+    assert ipopt.cost_mismatch < 1e-8  # IPOPT solved the same problem
+    horizontal = np.hypot(ddp.u[:, 0], ddp.u[:, 1])
+    assert horizontal.max() >= 1.5 - 1e-9  # the disk is active at the optimum
+    assert horizontal.max() <= 1.5 + 1e-12
+    assert np.abs(ddp.u[:, 2]).max() == pytest.approx(1.0)  # and so is the vertical bound
+    assert ddp.cost == pytest.approx(ipopt.cost, rel=1e-8)
+    np.testing.assert_allclose(ddp.u, ipopt.u, atol=1e-5)
 
 
 # --- the per-step input QP ------------------------------------------------------

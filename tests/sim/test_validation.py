@@ -391,6 +391,14 @@ def test_an_unknown_key_is_answered_with_the_nearest_known_one(data, field, reas
     assert info.value.field == field and info.value.reason == reason
 
 
+def test_an_unknown_strategy_is_answered_with_the_nearest_one():
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict({"strategy": "potential"})
+    assert info.value.field == "strategy"
+    assert info.value.reason.startswith(
+        "unknown strategy 'potential' (did you mean potential-field?) (known: ")
+
+
 def test_a_model_built_directly_hints_its_own_keys():
     with pytest.raises(ConfigError) as info:
         schema.HostSpec(altitud=12.0)

@@ -86,7 +86,7 @@ def compare(
     """Fly identical encounters under every strategy; risk ratio, deviation, compute."""
     from rich.console import Console
 
-    from ..campaign.compare import default_strategies, run_compare
+    from ..campaign.compare import compare_runs, default_strategies, run_compare
     from ..campaign.daa_metrics import parse_threshold
     from ..campaign.runner import MAX_ENCOUNTERS, RESULTS_NAME
     from ..campaign.store import OutputLock, write_json_atomic
@@ -101,8 +101,10 @@ def compare(
         raise ConfigError("--resume", "cannot be combined with --overwrite")
     names = ([s.strip() for s in strategies.split(",") if s.strip()]
              if strategies is not None else default_strategies())
-    if not names:
-        raise ConfigError("--strategies", "name at least one strategy")
+    try:
+        compare_runs(names)
+    except ConfigError as error:
+        raise ConfigError("--strategies", error.reason) from None
     threshold = parse_threshold(nmac, "--nmac")
     from ..profiles import get_profile
     from .campaign import named_distribution

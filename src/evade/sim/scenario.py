@@ -457,7 +457,8 @@ class Scenario(_Strict):
         from ..strategies import STRATEGIES
 
         if self.strategy not in STRATEGIES:
-            raise ValueError(f"strategy: unknown strategy {self.strategy!r} (known: "
+            hint = close_key_hint(self.strategy, STRATEGIES, list_known=False)
+            raise ValueError(f"strategy: unknown strategy {self.strategy!r}{hint} (known: "
                              f"{', '.join(STRATEGIES)})")
         from ..volumes import protected_volume
 

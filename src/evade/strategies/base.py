@@ -126,11 +126,12 @@ def strategy_names() -> list[str]:
 
 def get_strategy(name: str) -> StrategySpec:
     """The registered strategy ``name`` (ConfigError naming the known ones if unknown)."""
-    from ..errors import ConfigError
+    from ..errors import ConfigError, close_key_hint
 
     if name not in STRATEGIES:
         known = ", ".join(STRATEGIES)
-        raise ConfigError("strategy", f"unknown strategy {name!r} (known: {known})")
+        hint = close_key_hint(name, STRATEGIES, list_known=False)
+        raise ConfigError("strategy", f"unknown strategy {name!r}{hint} (known: {known})")
     return STRATEGIES[name]
 
 

@@ -44,7 +44,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from ..errors import ConfigError
 from ..frames import enu_from_geodetic
@@ -117,6 +116,9 @@ class RecordedTrajectory:
                                      f"{time[k]!r} s follows {time[k - 1]!r} s")
         if not np.isfinite(time_offset_s):
             raise ConfigError(f"{field}.time_offset_s", "must be finite")
+        # Imported here: scipy.interpolate costs 0.2 s at start-up, and most runs fly no record.
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
+
         if interpolation == "cubic":
             interpolant = CubicSpline(time, position, axis=0, bc_type="not-a-knot")
         elif interpolation == "pchip":
