@@ -1,10 +1,11 @@
-"""The hint appended to an "unknown key" reason (evade.errors.close_key_hint)."""
+"""The hint appended to an "unknown key" or unknown-name reason (evade.errors.close_key_hint),
+and the lookups and choices that use it."""
 
 from __future__ import annotations
 
 import pytest
 
-from evade.errors import close_key_hint
+from evade.errors import ConfigError, close_key_hint
 
 
 @pytest.mark.parametrize(("typed", "known", "hint"), [
@@ -31,3 +32,50 @@ def test_without_the_list_only_a_close_key_is_named():
     assert close_key_hint("headon", ["head-on", "three-bogeys"], list_known=False) == \
         " (did you mean head-on?)"
     assert close_key_hint("zzz", ["head-on"], list_known=False) == ""
+
+
+def _lookups():
+    from evade.campaign.encounter_models import load_model
+    from evade.campaign.model_source import ModelSource
+    from evade.profiles import get_profile
+    from evade.sensing import sensor_profile
+    from evade.strategies import get_strategy
+    from evade.vehicles.presets import vehicle_profile
+    from evade.volumes import protected_volume
+
+    return [
+        (get_profile, "daaa", "profile", "daa"),
+        (vehicle_profile, "fixedwing", "vehicle", "fixed-wing"),
+        (protected_volume, "snmak", "volume", "snmac"),
+        (sensor_profile, "lazer", "sensor", "laser"),
+        (load_model, "paraglide", "model", "paraglider"),
+        (ModelSource, "glidr", "model", "glider"),
+        (get_strategy, "potential", "strategy", "potential-field"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(7))
+def test_every_name_lookup_answers_a_near_miss_with_the_nearest_name(case):
+    lookup, typed, field, nearest = _lookups()[case]
+    with pytest.raises(ConfigError) as info:
+        lookup(typed)
+    assert info.value.field == field
+    assert "unknown " in info.value.reason and f"(did you mean {nearest}?)" in info.value.reason
+    with pytest.raises(ConfigError) as info:
+        lookup("zzzz")
+    assert "did you mean" not in info.value.reason
+
+
+@pytest.mark.parametrize(("key", "value", "reason"), [
+    ("sensor.profile", "lazer", "Input should be 'laser', 'vision' or 'adsb' (did you mean "
+                                "laser?)"),
+    ("planner.solver", "dpp", "Input should be 'gradient', 'ddp' or 'auto' (did you mean ddp?)"),
+    ("planner.solver", "zzz", "Input should be 'gradient', 'ddp' or 'auto'"),
+    ("planner.solver", 5, "Input should be 'gradient', 'ddp' or 'auto'"),
+])
+def test_a_value_outside_a_choice_is_answered_with_the_nearest_choice(key, value, reason):
+    from evade.sim import builtin_scenario
+
+    with pytest.raises(ConfigError) as info:
+        builtin_scenario("head-on").with_changes(**{key: value})
+    assert info.value.field == key and info.value.reason == reason

@@ -86,7 +86,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ConfigError
+from .errors import ConfigError, close_key_hint
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,9 @@ DEFAULT_PROFILE = "daa"
 def get_profile(name: str) -> Profile:
     """The profile ``name`` (ConfigError naming the known ones otherwise)."""
     if name not in PROFILES:
-        raise ConfigError("profile", f"unknown profile {name!r} (known: {', '.join(PROFILES)})")
+        hint = close_key_hint(str(name), PROFILES, list_known=False)
+        raise ConfigError("profile", f"unknown profile {name!r}{hint} (known: "
+                                     f"{', '.join(PROFILES)})")
     return PROFILES[name]
 
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ConfigError
+from .errors import ConfigError, close_key_hint
 from .frames import FEET, NAUTICAL_MILE
 
 
@@ -82,7 +82,8 @@ def protected_volume(spec, field: str = "volume") -> ProtectedVolume:
         parts = [p.strip() for p in key.split(",")]
         if len(parts) != 2:
             known = ", ".join(VOLUMES)
-            raise ConfigError(field, f"unknown volume {spec!r}: use one of {known} or H,V in "
+            hint = close_key_hint(key, VOLUMES, list_known=False)
+            raise ConfigError(field, f"unknown volume {spec!r}{hint}: use one of {known} or H,V in "
                                      "metres")
         try:
             values = [float(p) for p in parts]

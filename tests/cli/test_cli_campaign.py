@@ -76,6 +76,8 @@ def test_campaign_json_files_and_figures(app, tmp_path):
     (["--workers", "0"], "--workers"),
     (["--resume", "--overwrite"], "--resume"),
     (["--scheduler", " "], "scheduler"),
+    (["--distribution", "harch"],
+     "--distribution: unknown distribution 'harch' (did you mean harsh?) (known: "),
 ])
 def test_campaign_bad_input_is_one_line(app, tmp_path, args, field):
     result = runner.invoke(app, ["campaign", "--out", str(tmp_path / "c"), "--no-progress",

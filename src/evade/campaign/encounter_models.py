@@ -160,7 +160,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .._jit import inline_kernel, kernel
-from ..errors import ConfigError, EvadeError
+from ..errors import ConfigError, EvadeError, close_key_hint
 from ..frames import FEET
 
 logger = logging.getLogger(__name__)
@@ -374,7 +374,8 @@ def load_model(name_or_path: str | os.PathLike) -> EncounterModel:
         return _load_builtin(name_or_path)
     path = Path(name_or_path)
     if not path.is_file():
-        raise ConfigError("model", f"unknown model {str(name_or_path)!r}: expected one of "
+        hint = close_key_hint(str(name_or_path), MODEL_NAMES, list_known=False)
+        raise ConfigError("model", f"unknown model {str(name_or_path)!r}{hint}: expected one of "
                           f"{', '.join(MODEL_NAMES)} or the path of a model file")
     return parse_model(path.read_bytes(), name=path.stem, source=str(path))
 

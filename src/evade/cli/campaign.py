@@ -18,7 +18,7 @@ from typing import Annotated
 
 import typer
 
-from ..errors import ConfigError
+from ..errors import ConfigError, close_key_hint
 from .app import app
 from .common import (
     CliError,
@@ -42,7 +42,8 @@ def named_distribution(name: str, sensor: str | None = None):
     from ..campaign.distribution import DISTRIBUTIONS
 
     if name not in DISTRIBUTIONS:
-        raise ConfigError("--distribution", f"unknown distribution {name!r} (known: "
+        hint = close_key_hint(name, DISTRIBUTIONS, list_known=False)
+        raise ConfigError("--distribution", f"unknown distribution {name!r}{hint} (known: "
                                             f"{', '.join(DISTRIBUTIONS)})")
     distribution = DISTRIBUTIONS[name]
     if sensor is not None:
@@ -52,6 +53,8 @@ def named_distribution(name: str, sensor: str | None = None):
 
 
 def aggregate_table(title: str, agg: dict, fmt):
+    """The campaign's aggregates (``agg``, :func:`evade.campaign.aggregate.aggregate`) as a
+    rich table titled ``title``, numbers formatted by ``fmt`` (:func:`.common.fmt`)."""
     from rich.table import Table
 
     table = Table(title=title, title_style="bold", header_style="bold cyan")
@@ -179,7 +182,8 @@ def campaign(
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "must be >= 1")
     if sensor is not None and sensor.lower() not in SENSORS:
-        raise ConfigError("--sensor", f"unknown profile {sensor!r} (laser or vision)")
+        hint = close_key_hint(sensor.lower(), SENSORS, list_known=False)
+        raise ConfigError("--sensor", f"unknown profile {sensor!r}{hint} (laser or vision)")
     from ..profiles import get_profile
     from ..strategies import get_strategy
 

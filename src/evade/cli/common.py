@@ -179,6 +179,8 @@ def safe_name(name: str) -> str:
 
 
 def fmt(value, unit: str = "", digits: int = 2) -> str:
+    """``value`` for a table: ``digits`` decimals for a float, yes/no for a bool, "n/a" for
+    None or NaN, then ``unit``."""
     if value is None:
         return "n/a"
     if isinstance(value, bool):
@@ -193,6 +195,7 @@ def fmt(value, unit: str = "", digits: int = 2) -> str:
 
 
 def metrics_table(name: str, metrics: dict) -> Table:
+    """The run metrics of ``evade run`` (``metrics.json``'s keys) as a rich table."""
     m = metrics
     table = Table(title=f"evade run: {name}", title_style="bold", show_header=True,
                   header_style="bold cyan")

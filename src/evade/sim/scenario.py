@@ -34,6 +34,7 @@ import copy
 import math
 import numbers
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
@@ -191,6 +192,10 @@ class TrackSpec(_Strict):
 
 
 class HostSpec(_Strict):
+    """The ownship (``host``, or one of ``hosts``): its vehicle profile, its speed [m/s] and
+    altitude [m], and its route (a straight leg, waypoints in ENU [m], or a recorded
+    track). Envelope checks against the vehicle are in :mod:`evade.sim.validation`."""
+
     vehicle: Text(100) = "r50"  # a vehicle profile (evade.vehicles.presets)
     cruise_speed: Positive = 3.0  # m/s (within the vehicle's envelope: validation.py)
     altitude: Coordinate = 10.0  # m AGL (at least 1 m: validation.py)
@@ -294,6 +299,11 @@ class BuildingSpec(_Strict):
 
 
 class SensorSpec(_Strict):
+    """The range-limited sensor and the tracker behind it (``sensor``): the profile
+    (laser, vision, ADS-B) and what overrides it: range [m], position noise [m],
+    detection probability, track drop [s] and the vertical velocity prior of a new track
+    [m/s]; for ADS-B also the accuracy category (NACp), latency and report period [s]."""
+
     profile: Literal["laser", "vision", "adsb"] = "laser"
     nacp: Integer(1, 11) | None = None  # adsb: position accuracy category
     latency_s: Annotated[float, _Number, Field(ge=0, le=10, allow_inf_nan=False)] | None = None
@@ -316,6 +326,10 @@ class CoordinationSpec(_Strict):
 
 
 class PlannerSpec(_Strict):
+    """The MPC (``planner``): horizon N [steps] and planning step [s], the prediction,
+    the solver and its stop rules, and the settings the profile decides unless set here
+    (volume margin and shape, uncertainty inflation, collision sphere, escape seeds)."""
+
     horizon: Integer(2, MAX_HORIZON) = 100
     dt: Annotated[float, _Number, Field(ge=MIN_DT, le=MAX_DT, allow_inf_nan=False)] = 0.04  # s
     prediction: Literal["kalman", "eq9"] = "kalman"
@@ -361,6 +375,11 @@ class PlannerSpec(_Strict):
 
 
 class SupervisorSpec(_Strict):
+    """The mode supervisor of Fig. 2 (``supervisor``): the caution and safety radii
+    sigma_c and sigma_a [m], the release rule, the critical gain, the head-on tie-break
+    and stand-off constants, and the settings the profile decides unless set here (time
+    alert [s], vertical tie, when a track counts as settled)."""
+
     caution_radius: Length = 50.0  # sigma_c [m]
     safety_radius: Length = 10.0  # sigma_a [m]
     release_margin: NonNegativeLength = 5.0
@@ -395,6 +414,9 @@ Wind = Annotated[float, _Number, Field(ge=-MAX_WIND, le=MAX_WIND, allow_inf_nan=
 
 
 class PlantSpec(_Strict):
+    """The simulated vehicle (``plant``): the R-50 model or the planning model itself
+    (``matched``), a constant wind in ENU [m/s], and RK4 substeps per control period."""
+
     kind: Literal["r50", "matched"] = "r50"
     wind: tuple[Wind, Wind, Wind] = (0.0, 0.0, 0.0)  # m/s ENU
     substeps: Integer(1, 1000) = 10
@@ -420,10 +442,16 @@ class WeightsSpec(_Strict):
     obstacle_epsilon: Epsilon | None = None
 
     def overrides(self) -> dict:
+        """The fields that are set (not None), as keyword arguments of CostWeights."""
         return {k: v for k, v in self.model_dump().items() if v is not None}
 
 
 class Scenario(_Strict):
+    """One encounter as a scenario file describes it (README, "Scenario files"): the
+    hosts, the bogeys, the world (terrain, buildings), the sensor, the planner, the
+    supervisor and the plant, with the profile, the strategy and the protected volume.
+    SI units throughout; positions in the local ENU frame [m]."""
+
     name: Text(MAX_NAME_CHARS) = "custom"
     description: Text(MAX_DESCRIPTION_CHARS) = ""
     duration_s: Annotated[float, _Number, Field(gt=0, le=MAX_DURATION_S,
@@ -568,6 +596,9 @@ def _describe(error: ValidationError, model: type[BaseModel]) -> ConfigError:
         message = "unknown key" + close_key_hint(raw_loc[-1], known_keys(model, raw_loc[:-1]))
     elif first["type"] == "missing":
         message = "missing required field"
+    elif first["type"] == "literal_error" and isinstance(first.get("input"), str):
+        allowed = re.findall(r"'([^']*)'", str(first.get("ctx", {}).get("expected", "")))
+        message += close_key_hint(first["input"], allowed, list_known=False)
     elif message.startswith("Value error, "):
         message = message[len("Value error, "):]
         field, sep, rest = message.partition(": ")

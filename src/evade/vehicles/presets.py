@@ -62,7 +62,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, close_key_hint
 from ..frames import FEET, FEET_PER_MINUTE
 from .fixed_wing import FIXED_WING, FixedWingPlanningModel, FixedWingPlant
 from .planning import RotorcraftPlanningModel
@@ -329,7 +329,8 @@ def vehicle_profile(name: str) -> VehicleProfile:
     key = str(name).strip().lower().replace("_", "-")
     if key not in VEHICLE_PROFILES:
         known = ", ".join(VEHICLE_PROFILES)
-        raise ConfigError("vehicle", f"unknown vehicle profile {name!r} (known: {known})")
+        hint = close_key_hint(key, VEHICLE_PROFILES, list_known=False)
+        raise ConfigError("vehicle", f"unknown vehicle profile {name!r}{hint} (known: {known})")
     return VEHICLE_PROFILES[key]
 
 
