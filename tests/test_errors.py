@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from evade.errors import ConfigError, close_key_hint
+from evade.errors import ConfigError, close_key_hint, unknown_name
 
 
 @pytest.mark.parametrize(("typed", "known", "hint"), [
@@ -79,3 +79,10 @@ def test_a_value_outside_a_choice_is_answered_with_the_nearest_choice(key, value
     with pytest.raises(ConfigError) as info:
         builtin_scenario("head-on").with_changes(**{key: value})
     assert info.value.field == key and info.value.reason == reason
+
+
+def test_an_unknown_name_lists_the_known_ones_in_their_order_and_hints_in_lower_case():
+    assert unknown_name("strategy", "MPC", ["orca", "mpc"]) == \
+        "unknown strategy 'MPC' (did you mean mpc?) (known: orca, mpc)"
+    assert unknown_name("profile", "zzz", ["paper", "daa"]) == \
+        "unknown profile 'zzz' (known: paper, daa)"

@@ -43,6 +43,16 @@ def close_key_hint(key, known, *, list_known: bool = True) -> str:
     return f" (known here: {', '.join(known)})" if list_known else ""
 
 
+def unknown_name(kind: str, name, known) -> str:
+    """The reason for an unknown ``name`` of a ``kind`` (``"strategy"``, ``"profile"``):
+    ``unknown kind 'name' (did you mean X?) (known: a, b)``, with the hint only when a
+    known name is near (:func:`close_key_hint`, on the name in lower case) and ``known``
+    listed in its own order."""
+    known = [str(k) for k in known]
+    hint = close_key_hint(str(name).strip().lower(), known, list_known=False)
+    return f"unknown {kind} {name!r}{hint} (known: {', '.join(known)})"
+
+
 def _models_in(annotation) -> list:
     """The pydantic models an annotation holds, through Annotated, unions, lists and
     tuples."""

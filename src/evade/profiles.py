@@ -86,7 +86,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ConfigError, close_key_hint
+from .errors import ConfigError, unknown_name
 
 
 @dataclass(frozen=True)
@@ -147,9 +147,7 @@ DEFAULT_PROFILE = "daa"
 def get_profile(name: str) -> Profile:
     """The profile ``name`` (ConfigError naming the known ones otherwise)."""
     if name not in PROFILES:
-        hint = close_key_hint(str(name), PROFILES, list_known=False)
-        raise ConfigError("profile", f"unknown profile {name!r}{hint} (known: "
-                                     f"{', '.join(PROFILES)})")
+        raise ConfigError("profile", unknown_name("profile", name, PROFILES))
     return PROFILES[name]
 
 

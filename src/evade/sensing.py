@@ -86,7 +86,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._jit import kernel
-from .errors import ConfigError, close_key_hint, real_number
+from .errors import ConfigError, real_number, unknown_name
 from .frames import FEET, NAUTICAL_MILE
 
 __all__ = [
@@ -309,9 +309,7 @@ def sensor_profile(name: str, **overrides: float) -> SensorParams:
     if key == "ads-b":
         key = "adsb"
     if key not in PROFILES:
-        known = ", ".join(sorted(PROFILES))
-        hint = close_key_hint(key, PROFILES, list_known=False)
-        raise ConfigError("sensor", f"unknown profile {name!r}{hint} (known: {known})")
+        raise ConfigError("sensor", unknown_name("profile", name, sorted(PROFILES)))
     base = PROFILES[key]
     if "nacp" in overrides:
         if key != "adsb":

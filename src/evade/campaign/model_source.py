@@ -134,7 +134,7 @@ from typing import Annotated, Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..errors import ConfigError, EvadeError, close_key_hint
+from ..errors import ConfigError, EvadeError, unknown_name
 from .distribution import ROUTE_MARGIN_M, encounter_seed
 from .encounter_models import (
     MODEL_NAMES,
@@ -449,9 +449,7 @@ class ModelSource:
                  host: ModelHostDistribution = DEFAULT_HOST, track_dir=None,
                  inline: bool | None = None):
         if not isinstance(model_name, str) or model_name not in MODEL_NAMES:
-            hint = close_key_hint(str(model_name), MODEL_NAMES, list_known=False)
-            raise ConfigError("model", f"unknown model {model_name!r}{hint} (known: "
-                                       f"{', '.join(MODEL_NAMES)})")
+            raise ConfigError("model", unknown_name("model", model_name, MODEL_NAMES))
         if not isinstance(distribution, ModelEncounterDistribution):
             raise ConfigError("distribution", "must be a ModelEncounterDistribution")
         if not isinstance(host, ModelHostDistribution):

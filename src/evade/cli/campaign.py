@@ -18,7 +18,7 @@ from typing import Annotated
 
 import typer
 
-from ..errors import ConfigError, close_key_hint
+from ..errors import ConfigError, close_key_hint, unknown_name
 from .app import app
 from .common import (
     CliError,
@@ -42,9 +42,7 @@ def named_distribution(name: str, sensor: str | None = None):
     from ..campaign.distribution import DISTRIBUTIONS
 
     if name not in DISTRIBUTIONS:
-        hint = close_key_hint(name, DISTRIBUTIONS, list_known=False)
-        raise ConfigError("--distribution", f"unknown distribution {name!r}{hint} (known: "
-                                            f"{', '.join(DISTRIBUTIONS)})")
+        raise ConfigError("--distribution", unknown_name("distribution", name, DISTRIBUTIONS))
     distribution = DISTRIBUTIONS[name]
     if sensor is not None:
         distribution = distribution.model_copy(update={"sensor": sensor.lower(),

@@ -51,7 +51,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from ..errors import ConfigError, close_key_hint, known_keys
+from ..errors import ConfigError, close_key_hint, known_keys, unknown_name
 from ..traffic.motion import MOTION_KINDS, MotionSequence
 
 # --- limits (README, "Bad input"): far beyond any real encounter, but they bound the
@@ -485,9 +485,7 @@ class Scenario(_Strict):
         from ..strategies import STRATEGIES
 
         if self.strategy not in STRATEGIES:
-            hint = close_key_hint(self.strategy, STRATEGIES, list_known=False)
-            raise ValueError(f"strategy: unknown strategy {self.strategy!r}{hint} (known: "
-                             f"{', '.join(STRATEGIES)})")
+            raise ValueError("strategy: " + unknown_name("strategy", self.strategy, STRATEGIES))
         from ..volumes import protected_volume
 
         protected_volume(self.volume)  # a ConfigError names the field

@@ -126,12 +126,10 @@ def strategy_names() -> list[str]:
 
 def get_strategy(name: str) -> StrategySpec:
     """The registered strategy ``name`` (ConfigError naming the known ones if unknown)."""
-    from ..errors import ConfigError, close_key_hint
+    from ..errors import ConfigError, unknown_name
 
     if name not in STRATEGIES:
-        known = ", ".join(STRATEGIES)
-        hint = close_key_hint(name, STRATEGIES, list_known=False)
-        raise ConfigError("strategy", f"unknown strategy {name!r}{hint} (known: {known})")
+        raise ConfigError("strategy", unknown_name("strategy", name, STRATEGIES))
     return STRATEGIES[name]
 
 

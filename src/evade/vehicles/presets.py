@@ -62,7 +62,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import ConfigError, close_key_hint
+from ..errors import ConfigError, unknown_name
 from ..frames import FEET, FEET_PER_MINUTE
 from .fixed_wing import FIXED_WING, FixedWingPlanningModel, FixedWingPlant
 from .planning import RotorcraftPlanningModel
@@ -328,9 +328,7 @@ def vehicle_profile(name: str) -> VehicleProfile:
     """
     key = str(name).strip().lower().replace("_", "-")
     if key not in VEHICLE_PROFILES:
-        known = ", ".join(VEHICLE_PROFILES)
-        hint = close_key_hint(key, VEHICLE_PROFILES, list_known=False)
-        raise ConfigError("vehicle", f"unknown vehicle profile {name!r}{hint} (known: {known})")
+        raise ConfigError("vehicle", unknown_name("vehicle profile", name, VEHICLE_PROFILES))
     return VEHICLE_PROFILES[key]
 
 
