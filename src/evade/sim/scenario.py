@@ -51,7 +51,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from ..errors import ConfigError, close_key_hint, known_keys, unknown_name
+from ..errors import ConfigError, close_key_hint, known_keys
 from ..traffic.motion import MOTION_KINDS, MotionSequence
 
 # --- limits (README, "Bad input"): far beyond any real encounter, but they bound the
@@ -482,10 +482,12 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self):
-        from ..strategies import STRATEGIES
+        from ..strategies import get_strategy
 
-        if self.strategy not in STRATEGIES:
-            raise ValueError("strategy: " + unknown_name("strategy", self.strategy, STRATEGIES))
+        try:
+            get_strategy(self.strategy)
+        except ConfigError as error:
+            raise ValueError(f"strategy: {error.reason}") from None
         from ..volumes import protected_volume
 
         protected_volume(self.volume)  # a ConfigError names the field

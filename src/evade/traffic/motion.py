@@ -75,7 +75,7 @@ and holds its course and speed.
 from __future__ import annotations
 
 import math
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, ClassVar, Literal, get_args
 
 import numpy as np
 from pydantic import (
@@ -287,8 +287,10 @@ def parse_motions(data, field: str = "motion") -> list:
         raise ConfigError(location, message) from None
 
 
-MOTION_KINDS = ("straight", "turn", "climb", "speed_change", "waypoints", "recorded")
-"""The ``kind`` of each motion segment (pydantic also puts it in an error's location)."""
+MOTION_KINDS = tuple(get_args(segment.model_fields["kind"].annotation)[0]
+                     for segment in get_args(get_args(Motion)[0]))
+"""The ``kind`` of each motion segment, from the segment models of :data:`Motion` (pydantic
+also puts it in an error's location)."""
 
 
 # ----------------------------------------------------------------------------- truth tables
