@@ -180,7 +180,8 @@ def _shaped(cost, sigma_h, sigma_z, dx, dy, dz):
         total = ap + bp
         if total <= 0.0:
             return (1.0 + cost.sphere_weight) / cost.proximity_epsilon, 0.0, 0.0, 0.0
-        s = total ** (1.0 / power)
+        # the square root where p = 2: the power's call was most of the penalty's cost
+        s = np.sqrt(total) if power == 2.0 else total ** (1.0 / power)
         ds_da = s * ap / (a * total) if a > 0.0 else 0.0
         ds_db = s * bp / (b * total) if b > 0.0 else 0.0
     denominator = base * base * s + cost.proximity_epsilon
