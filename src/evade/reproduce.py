@@ -5,15 +5,35 @@ with the 50 m laser and the 100 m vision profile) and per extension (several
 bogeys, terrain and buildings, cooperative UAVs), and a table (Markdown and CSV)
 with, per scenario, the minimum separation, collision, maximum deviation, time
 to rejoin the course and solve times.
+
+Nothing is lost
+---------------
+Each encounter's table row is written to ``DIR/encounters/<name>.json`` as soon as it
+is flown, with the table so far, marked partial, in ``DIR/table.partial.json`` (which
+lists the encounters still missing) and ``DIR/table.partial.md``; each figure as soon
+as its encounters are flown. Only a complete run writes ``table.md`` and ``table.csv``
+(and removes the partial table). Every file is written through a temporary file and a
+rename, so an interrupt or a ``kill -9`` leaves no half-written file.
+
+A folder that already holds results is never replaced silently (as with ``evade
+campaign``): ``resume=True`` (``--resume``) keeps the encounters in
+``DIR/encounters/`` and flies the rest, ``overwrite=True`` (``--overwrite``) discards
+them first. A figure whose encounters were all flown in an earlier session and which
+is missing is drawn after re-flying them (the figures need the tracks, which are not
+stored); their kept rows stay as they are.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import os
+import uuid
 from pathlib import Path
 
+from .errors import ConfigError
 from .sim.library import builtin_names, builtin_scenario
 from .sim.simulator import simulate
 
@@ -34,6 +54,10 @@ FAMILIES = (
 )
 COLUMNS = ("scenario", "description", "min_separation_m", "collision", "max_deviation_m",
            "rejoin_time_s", "solve_ms_median", "solve_ms_p95", "realtime_factor")
+ENCOUNTERS = "encounters"
+"""Subfolder of the output with one ``<name>.json`` per encounter flown (its table row)."""
+TABLES = ("table.csv", "table.md")
+PARTIAL_TABLES = ("table.partial.json", "table.partial.md")
 
 
 PINNED_COLUMNS = ("min_separation_m", "collision", "max_deviation_m", "rejoin_time_s")
@@ -85,39 +109,201 @@ def paper_scenario(name: str):
                                                **{"planner.time_budget_ms": 0.0})
 
 
-def reproduce(out_dir, progress=None, figures: bool = True) -> list[dict]:
+def figure_groups() -> list[tuple[str, str, list[str]]]:
+    """Every figure ``reproduce`` writes: ``(file name, title, built-ins drawn)``."""
+    names = set(builtin_names())
+    groups = []
+    for stem, title, members in FAMILIES:
+        for suffix, label in (("", "50 m laser"), ("-vision", "100 m vision")):
+            chosen = [m + suffix for m in members if m + suffix in names]
+            if chosen:
+                groups.append((f"{stem}{suffix.replace('-', '_')}.png", f"{title} — {label}",
+                               chosen))
+    return groups
+
+
+class ReproduceInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`reproduce`, after what was flown is on disk: ``kept`` and
+    ``missing`` list the encounters, ``figures_missing`` the figures not written."""
+
+    def __init__(self, out: Path, kept: list[str], missing: list[str],
+                 figures_missing: list[str], table_written: bool = False):
+        self.out, self.kept, self.missing = Path(out), kept, missing
+        self.figures_missing = figures_missing
+        self.table_written = table_written
+        total = len(kept) + len(missing)
+        figures = len(figure_groups())
+        if not kept:
+            text = f"no encounter flown yet, nothing kept in {self.out}"
+        else:
+            text = (f"kept {len(kept)} of {total} encounters ({self.out / ENCOUNTERS}/), "
+                    + (f"the table ({self.out / TABLES[1]})" if table_written else
+                       f"the partial table ({self.out / PARTIAL_TABLES[0]}, listing the "
+                       f"{len(missing)} missing)")
+                    + f" and {figures - len(figures_missing)} of {figures} figures "
+                      f"({self.out}/)")
+        super().__init__(text)
+
+
+def _write_text(path: Path, text: str, newline: str | None = None) -> None:
+    """``text`` to ``path`` through a temporary file and a rename (never half-written)."""
+    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(temporary, "w", newline=newline) as handle:
+            handle.write(text)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def _write_row(out: Path, name: str, row: dict) -> None:
+    _write_text(out / ENCOUNTERS / f"{name}.json", json.dumps(row, indent=1) + "\n")
+
+
+def _csv(rows) -> str:
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_partial(out: Path, rows: dict, names: list[str]) -> None:
+    """The table so far, marked partial (:data:`PARTIAL_TABLES`)."""
+    flown = [rows[n] for n in names if n in rows]
+    missing = [n for n in names if n not in rows]
+    record = {"partial": True, "flown": len(flown), "total": len(names), "missing": missing,
+              "note": "an interrupted evade reproduce: table.md and table.csv are written "
+                      "once every encounter is flown (--resume flies the missing ones)",
+              "rows": flown}
+    _write_text(out / PARTIAL_TABLES[0], json.dumps(record, indent=1) + "\n")
+    _write_text(out / PARTIAL_TABLES[1],
+                f"**Partial table**: {len(flown)} of {len(names)} encounters flown; missing: "
+                f"{', '.join(missing) or 'none'}.\n\n" + _markdown(flown))
+
+
+def held_results(out_dir) -> list[Path]:
+    """The files of an earlier ``reproduce`` in ``out_dir`` (rows, tables, partial tables)."""
+    out = Path(out_dir)
+    files = [out / ENCOUNTERS / f"{name}.json" for name in builtin_names()]
+    files += [out / name for name in TABLES + PARTIAL_TABLES]
+    return [path for path in files if path.is_file()]
+
+
+def check_output(out_dir, resume: bool = False, overwrite: bool = False) -> list[Path]:
+    """The earlier results in ``out_dir`` (:func:`held_results`); a :class:`ConfigError`
+    when there are some and neither ``resume`` nor ``overwrite`` says what to do."""
+    if resume and overwrite:
+        raise ConfigError("resume", "cannot be combined with overwrite")
+    held = held_results(out_dir)
+    if held and not (resume or overwrite):
+        raise ConfigError("out", f"{out_dir} already holds reproduce results: --resume "
+                                 "(resume=True) keeps the encounters flown and flies the rest, "
+                                 "--overwrite (overwrite=True) replaces them")
+    return held
+
+
+def _read_row(path: Path, name: str) -> dict:
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ConfigError("resume", f"{path}: unreadable ({error}); use --overwrite") from None
+    if not isinstance(row, dict) or sorted(row) != sorted(COLUMNS) or row["scenario"] != name:
+        raise ConfigError("resume", f"{path}: not the table row of {name}; use --overwrite")
+    return row
+
+
+def reproduce(out_dir, progress=None, figures: bool = True, *, resume: bool = False,
+              overwrite: bool = False, note=None) -> list[dict]:
     """Fly every built-in scenario into ``out_dir``; return the table rows.
 
-    ``progress`` is an optional callable ``(done, total, name)``.
+    ``progress`` is an optional callable ``(done, total, name)``, ``note`` one taking a
+    status line. ``resume``: keep the encounters already in ``out_dir`` and fly the
+    rest; ``overwrite``: discard them first; neither: refuse a folder holding results
+    (module doc). Ctrl-C raises :class:`ReproduceInterrupted` once everything flown is
+    on disk.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    names = builtin_names()
-    results, rows = {}, []
-    for i, name in enumerate(names):
-        if progress:
-            progress(i, len(names), name)
-        result = simulate(paper_scenario(name), record_plans=False)
-        results[name] = result
-        rows.append(table_row(name, result))
-    if progress:
-        progress(len(names), len(names), "figures")
-    with open(out / "table.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    (out / "table.md").write_text(_markdown(rows))
-    if figures:
-        from .plots.paper import plot_family
+    from .campaign.store import OutputLock
 
-        for stem, title, members in FAMILIES:
-            for suffix, label in (("", "50 m laser"), ("-vision", "100 m vision")):
-                chosen = [m + suffix for m in members if m + suffix in results]
-                if not chosen:
+    out = Path(out_dir)
+    names = builtin_names()
+    check_output(out, resume, overwrite)
+    with OutputLock(out):
+        held = check_output(out, resume, overwrite)  # again, now that the folder is ours
+        if held and overwrite:
+            for path in held + [out / group[0] for group in figure_groups()]:
+                path.unlink(missing_ok=True)
+        (out / ENCOUNTERS).mkdir(exist_ok=True)
+        rows = {}
+        if resume:
+            for name in names:
+                path = out / ENCOUNTERS / f"{name}.json"
+                if path.is_file():
+                    rows[name] = _read_row(path, name)
+            if note and rows:
+                note(f"resume: {len(rows)} of {len(names)} encounters already flown in "
+                     f"{out}, {len(names) - len(rows)} to go")
+        # a figure is (re)drawn unless it is on disk and drawn from kept encounters only
+        pending = [group for group in figure_groups() if figures and not (
+            (out / group[0]).is_file() and all(m in rows for m in group[2]))]
+        results = {}
+        complete = False
+        try:
+            for name in names:
+                if name in rows:
                     continue
-                plot_family([results[m] for m in chosen], chosen, f"{title} — {label}",
-                            out / f"{stem}{suffix.replace('-', '_')}.png")
-    return rows
+                if progress:
+                    progress(len(rows), len(names), name)
+                result = simulate(paper_scenario(name), record_plans=False)
+                results[name] = result
+                rows[name] = table_row(name, result)
+                _write_row(out, name, rows[name])
+                _write_partial(out, rows, names)
+                pending = _draw_ready(out, pending, results)
+            if progress:
+                progress(len(names), len(names), "figures")
+            table = [rows[name] for name in names]
+            _write_text(out / TABLES[0], _csv(table), newline="")
+            _write_text(out / TABLES[1], _markdown(table))
+            for partial in PARTIAL_TABLES:
+                (out / partial).unlink(missing_ok=True)
+            complete = True
+            if pending:  # figures of encounters kept from an earlier session
+                for group in list(pending):
+                    for member in group[2]:
+                        if member not in results:
+                            results[member] = simulate(paper_scenario(member),
+                                                       record_plans=False)
+                    pending = _draw_ready(out, pending, results)
+        except KeyboardInterrupt:
+            for name, row in rows.items():  # an interrupt between a row and its file
+                if not (out / ENCOUNTERS / f"{name}.json").is_file():
+                    _write_row(out, name, row)
+            if rows and not complete:
+                _write_partial(out, rows, names)
+            raise ReproduceInterrupted(out, [n for n in names if n in rows],
+                                       [n for n in names if n not in rows],
+                                       [group[0] for group in pending], complete) from None
+    return [rows[name] for name in names]
+
+
+def _draw_ready(out: Path, pending: list, results: dict) -> list:
+    """Draw every ``pending`` figure whose encounters are all in ``results``; return the
+    rest. Each is written to a temporary file and renamed."""
+    from .plots.paper import plot_family
+
+    left = []
+    for file, title, members in pending:
+        if not all(m in results for m in members):
+            left.append((file, title, members))
+            continue
+        temporary = out / f".{Path(file).stem}.{uuid.uuid4().hex[:8]}.tmp.png"
+        try:
+            plot_family([results[m] for m in members], members, title, temporary)
+            os.replace(temporary, out / file)
+        finally:
+            temporary.unlink(missing_ok=True)
+    return left
 
 
 def pin_table(path) -> dict:

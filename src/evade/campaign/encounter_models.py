@@ -2,7 +2,8 @@
 
 Reader, sampler, track builder and encounter placement for the six uncorrelated
 models shipped in ``evade/data/encounter_models`` (BSD-2-Clause, see ``NOTICE.md``
-there; citation DOI 10.5281/zenodo.3827100):
+there; citation DOI 10.5281/zenodo.3827100). "FORMAT.md" below is the format's
+description, ``docs/encounter_model_format.md`` in the repository:
 
 ============  ===========================  ===============================================
 name          file                         airspace users

@@ -230,7 +230,8 @@ def scenario_for_encounter(parquet_path, seed: int, avoidance: bool = True):
     for source in sources:
         try:
             table = read_parquet(source, columns=["seed", "scenario_json"],
-                                 filters=[("seed", "==", int(seed))])
+                                 filters=[("seed", "==", int(seed))],
+                                 advice="give a campaign's encounters.parquet")
         except (KeyError, pa.ArrowInvalid):
             raise ConfigError(str(source), "not a campaign results file (needs the seed "
                                            "and scenario_json columns)") from None
@@ -467,8 +468,9 @@ def run_campaign(distribution: EncounterDistribution | None = None, n: int = 100
     distribution = distribution if distribution is not None else EncounterDistribution()
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not 1 <= n <= MAX_ENCOUNTERS:
         raise ConfigError("n", f"must be an integer from 1 to {MAX_ENCOUNTERS}")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise ConfigError("seed", "must be an integer >= 0")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or \
+            not 0 <= seed < 2**63:
+        raise ConfigError("seed", "must be an integer from 0 to 2**63 - 1")
     if workers is not None and int(workers) < 1:
         raise ConfigError("workers", "must be >= 1")
     check_scheduler(scheduler)
@@ -532,8 +534,15 @@ def _run_campaign_locked(source, n, seed, path, workers, scheduler, resume, over
                                             "--out or --overwrite")
             old = read_metadata(provenance)
             _check_resumable(old, expected, path)
+            started_with = int(old.get("n", n))
+            if n < started_with:
+                # its table holds (or will hold) more rows than n: aggregates and header
+                # would disagree
+                raise ConfigError("n", f"{n} is fewer than the {started_with} encounters "
+                                       f"{path} was started with; resume with n >= "
+                                       f"{started_with} (a larger n extends it)")
             metadata["sessions"] = list(old.get("sessions") or [])
-            metadata["n"] = max(n, int(old.get("n", n)))
+            metadata["n"] = n
             existing = store.read()
             if existing is not None:
                 status = existing["status"].to_pylist()

@@ -147,16 +147,22 @@ def _check_readable(path: Path, limit: int) -> None:
         raise ConfigError(str(path), f"is {size} bytes, more than the {limit}-byte limit")
 
 
-def read_parquet(path: Path, columns=None, filters=None) -> pa.Table:
-    """A Parquet file, or ConfigError naming it and what to do when it cannot be read."""
+RESULTS_ADVICE = "move it away, or start afresh with --overwrite"
+"""What to do about an unreadable results file in an output folder."""
+
+
+def read_parquet(path: Path, columns=None, filters=None, advice: str = RESULTS_ADVICE
+                 ) -> pa.Table:
+    """A Parquet file, or ConfigError naming it, why it cannot be read and ``advice``
+    (by default that for a results file in an output folder)."""
     path = Path(path)
     _check_readable(path, MAX_RESULTS_BYTES)
     try:
         return pq.read_table(path, columns=columns, filters=filters)
     except (pa.ArrowInvalid, pa.ArrowException, OSError) as error:
         reason = " ".join(str(error).split())[:160]
-        raise ConfigError(str(path), f"cannot be read as Parquet ({reason}); move it away, "
-                                     "or start afresh with --overwrite") from None
+        raise ConfigError(str(path), f"cannot be read as Parquet ({reason}); {advice}"
+                          ) from None
 
 
 def read_metadata(path: Path) -> dict:

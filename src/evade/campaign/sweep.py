@@ -14,9 +14,10 @@ indices into lists and ``*`` for every element of a list::
 
 (:func:`apply_changes` is ``Scenario.with_changes``: it edits
 ``scenario.model_dump()`` and re-validates the whole scenario.) Every combination is
-validated before anything flies;
-the first invalid one is reported as a :class:`~evade.errors.ConfigError`
-naming the key.
+validated before anything flies, the physical checks of a flight included
+(:func:`evade.sim.simulator.check_flyable`); the first invalid one is reported as a
+:class:`~evade.errors.ConfigError` naming the key. A grid has at most
+:data:`MAX_SWEEP_RUNS` points.
 
 Runs use the campaign machinery of :mod:`evade.campaign.runner` (every local
 core by default, or ``scheduler=`` a Dask cluster; a run that raises becomes
@@ -39,6 +40,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..sim.scenario import Scenario
+from ..sim.simulator import check_flyable
 from .daa_metrics import DEFAULT_NMAC, DEFAULT_WELL_CLEAR, parse_threshold
 from .distribution import encounter_parameters
 from .executor import Job, check_scheduler, connected, execute, progress_bar, say
@@ -53,6 +55,10 @@ from .runner import (
 from .store import OutputLock, ResultStore, to_pandas
 
 SWEEP_NAME = "sweep.parquet"
+MAX_SWEEP_RUNS = 50_000
+"""Most grid points of one sweep. Every point is validated (about 1.5 ms) and held (about
+15 kB) before the first flies, so the grid's size bounds the sweep's memory (under 1 GB
+at this bound) as well as its time."""
 
 
 def apply_changes(base: Scenario, changes: Mapping[str, object]) -> Scenario:
@@ -66,11 +72,17 @@ def grid_points(grid: Mapping[str, Sequence]) -> list[dict]:
     if not grid:
         return [{}]
     keys = list(grid)
+    count = 1
     for key in keys:
         values = grid[key]
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or \
                 len(values) == 0:
             raise ConfigError(key, "needs a non-empty list of values")
+        count *= len(values)
+    if count > MAX_SWEEP_RUNS:
+        sizes = " x ".join(str(len(grid[key])) for key in keys)
+        raise ConfigError(keys[-1], f"the grid has {count:,} points ({sizes}), more than "
+                                    f"{MAX_SWEEP_RUNS:,}; sweep fewer values or split it")
     return [dict(zip(keys, combo, strict=True)) for combo in
             itertools.product(*(list(grid[k]) for k in keys))]
 
@@ -126,7 +138,9 @@ def run_sweep(base_scenario: Scenario, grid: Mapping[str, Sequence], *, out_path
         changes = dict(point)
         if not keep_time_budget and "planner.time_budget_ms" not in changes:
             changes["planner.time_budget_ms"] = 0.0
-        scenarios.append(apply_changes(base_scenario, changes))
+        scenario = apply_changes(base_scenario, changes)
+        check_flyable(scenario)
+        scenarios.append(scenario)
     max_bogeys = max([len(s.bogeys) for s in scenarios] + [1])
     kinds = {key: _kind(grid[key]) for key in grid}
     runs = PAIRED_RUNS if pair else (("", None),)

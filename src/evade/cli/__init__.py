@@ -28,6 +28,26 @@ from .common import (
 __all__ = ["app", "main", "CliError"]
 
 
+# options whose value is a path: an empty one would become "." (the current folder)
+PATH_OPTIONS = ("--out", "-o", "--daa")
+
+
+def empty_path_option(args: list[str]) -> str | None:
+    """The first path option of ``args`` given an empty value (``-o ''``, ``--out=``),
+    or None. typer turns an empty path into ``.``, which would write into the current
+    folder: it is refused instead."""
+    for i, arg in enumerate(args):
+        if arg == "--":
+            return None
+        name, equals, value = arg.partition("=")
+        if equals and name in PATH_OPTIONS and name.startswith("--") and not value.strip():
+            return name
+        if not equals and arg in PATH_OPTIONS and i + 1 < len(args) and \
+                not args[i + 1].strip():
+            return arg
+    return None
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``evade`` script; exits with the command's status.
 
@@ -37,6 +57,9 @@ def main(argv: list[str] | None = None) -> None:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args:
         args = ["--help"]
+    empty = empty_path_option(args)
+    if empty is not None:
+        sys.exit(report(f"{empty}: must not be empty (give a path)", EXIT_BAD_INPUT))
     command = typer.main.get_command(app)
     try:
         code = command.main(args=args, prog_name="evade", standalone_mode=False)

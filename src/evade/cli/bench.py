@@ -13,7 +13,16 @@ from rich.table import Table
 
 from ..errors import ConfigError
 from .app import app
-from .common import EXIT_INTERNAL, CliError, dumps, fmt, note_first_compile, reported
+from .common import (
+    EXIT_INTERNAL,
+    CliError,
+    check_encounter_count,
+    check_seed,
+    dumps,
+    fmt,
+    note_first_compile,
+    reported,
+)
 
 
 def flatten(value, prefix: str = "") -> list[tuple[str, str]]:
@@ -265,8 +274,8 @@ def bench_campaign_command(
     """
     from ..bench import campaign_benchmark
 
-    if n < 2:
-        raise ConfigError("--n", "must be >= 2")
+    check_encounter_count(n, low=2)
+    check_seed(seed)
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "must be >= 1")
     note_first_compile()

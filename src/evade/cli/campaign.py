@@ -22,7 +22,10 @@ from ..errors import ConfigError, close_key_hint, unknown_name
 from .app import app
 from .common import (
     CliError,
+    check_encounter_count,
+    check_seed,
     checked_profile,
+    drop_other_summaries,
     dumps,
     fmt,
     named_by_set,
@@ -143,7 +146,8 @@ def campaign(
         "--sensor", help="Sensor profile of every encounter: laser (50 m) or vision (100 m) "
                          "(default: the distribution's).", show_default=False)] = None,
     distribution_name: Annotated[str, typer.Option(
-        "--distribution", help="Encounter distribution: default or harsh (README).")
+        "--distribution",
+        help="Encounter distribution: default, harsh or manoeuvring (README).")
     ] = "default",
     model: Annotated[str | None, typer.Option(
         "--model", help="Draw the intruders from an MIT Lincoln Laboratory encounter model "
@@ -173,10 +177,8 @@ def campaign(
     from ..campaign.runner import RESULTS_NAME, run_campaign
     from ..campaign.store import OutputLock, write_json_atomic
 
-    if n < 1:
-        raise ConfigError("--n", "must be >= 1")
-    if seed < 0:
-        raise ConfigError("--seed", "must be >= 0")
+    check_encounter_count(n)
+    check_seed(seed)
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "must be >= 1")
     if sensor is not None and sensor.lower() not in SENSORS:
@@ -205,6 +207,8 @@ def campaign(
         source = changed_source(source, distribution, profile, changes, seed)
     note_first_compile()
     with OutputLock(out):  # held across the results, the aggregates and the figures
+        if overwrite:
+            drop_other_summaries(out, keep="aggregates.json")
         result = run_campaign(distribution, n, seed, out_path=out / RESULTS_NAME,
                               workers=workers, scheduler=scheduler, resume=resume,
                               overwrite=overwrite, progress=progress, nmac=nmac_t,
@@ -250,8 +254,8 @@ def campaign(
 
 def changed_source(source, distribution, profile: str, changes: dict, seed: int):
     """The campaign's encounter source with ``changes`` applied to every encounter,
-    checked on the first encounter so that a bad key or value stops the command before
-    any flight.
+    checked on the first encounter so that a bad key or value, or a physically impossible
+    set-up, stops the command before any flight.
 
     Raises
     ------
@@ -259,11 +263,12 @@ def changed_source(source, distribution, profile: str, changes: dict, seed: int)
         Field ``--set KEY``: an unknown or fixed key, or a value the scenario refuses.
     """
     from ..campaign.runner import ChangedSource, DistributionSource
+    from ..sim.simulator import check_flyable
 
     base = source if source is not None else DistributionSource(distribution, profile)
     with named_by_set():
         changed = ChangedSource(base, changes)
-        changed.scenario(seed, 0)
+        check_flyable(changed.scenario(seed, 0))
     return changed
 
 
@@ -329,6 +334,8 @@ def sweep(
     pair: Annotated[bool, typer.Option(
         "--pair", help="Fly every point with and without avoidance (_on/_off).")
     ] = False,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="Replace a sweep already in --out.")] = False,
     keep_time_budget: Annotated[bool, typer.Option(
         "--keep-time-budget", help="Keep the scenario's solver time budget (default: "
                                    "0, iteration-bounded, load-independent).")] = False,
@@ -365,6 +372,9 @@ def sweep(
     folder = out if out is not None else Path("out") / f"sweep-{name}"
     if folder.exists() and not folder.is_dir():
         raise CliError(f"--out: {folder} exists and is not a folder")
+    if (folder / SWEEP_NAME).exists() and not overwrite:
+        raise ConfigError("--out", f"{folder} already holds a sweep ({SWEEP_NAME}); pass "
+                                   "--overwrite to replace it, or choose another folder")
     nmac_t = parse_threshold(nmac, "--nmac")
     wc_t = parse_threshold(well_clear, "--well-clear")
     note_first_compile()

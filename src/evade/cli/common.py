@@ -161,6 +161,40 @@ def named_by_set(keys=None):
         raise
 
 
+SUMMARY_FILES = ("aggregates.json", "comparison.json")
+"""The summaries that ``evade campaign`` and ``evade compare`` write beside their results."""
+
+
+def drop_other_summaries(out: Path, keep: str) -> None:
+    """On ``--overwrite``: remove the summary that the other of ``evade campaign`` and
+    ``evade compare`` left in ``out`` (its results are replaced, so it would be stale)."""
+    for name in SUMMARY_FILES:
+        if name != keep:
+            (out / name).unlink(missing_ok=True)
+
+
+MAX_SEED = 2**63 - 1
+"""Largest seed of a run or a campaign (numpy's generators take 64-bit seeds; the scenario
+schema's bound)."""
+
+
+def check_seed(seed: int, field: str = "--seed") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless 0 <= ``seed`` <= :data:`MAX_SEED`."""
+    if not 0 <= seed <= MAX_SEED:
+        raise ConfigError(field, f"must be an integer from 0 to {MAX_SEED} (2**63 - 1), "
+                                 f"got {seed}")
+
+
+def check_encounter_count(n: int, low: int = 1, field: str = "--n") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``low`` <= ``n`` <= the
+    campaigns' bound (:data:`evade.campaign.runner.MAX_ENCOUNTERS`)."""
+    from ..campaign.runner import MAX_ENCOUNTERS
+
+    if not low <= n <= MAX_ENCOUNTERS:
+        raise ConfigError(field, f"must be an integer from {low} to {MAX_ENCOUNTERS:,}, "
+                                 f"got {n}")
+
+
 def checked_profile(profile: str) -> str:
     """``profile`` if it names a behaviour profile (evade.profiles), else a ConfigError
     naming ``--profile`` and the known ones."""

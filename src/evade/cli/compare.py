@@ -10,7 +10,16 @@ import typer
 
 from ..errors import ConfigError
 from .app import app
-from .common import dumps, fmt, note_first_compile, reported, resolve_scenario
+from .common import (
+    check_encounter_count,
+    check_seed,
+    drop_other_summaries,
+    dumps,
+    fmt,
+    note_first_compile,
+    reported,
+    resolve_scenario,
+)
 
 
 def compare_table(title: str, rows: list[dict]):
@@ -70,7 +79,8 @@ def compare(
         "--profile", help="Behaviour profile of the MPC (and the other strategies' shared "
                           "settings): daa, daa-local or paper.")] = "daa",
     distribution_name: Annotated[str, typer.Option(
-        "--distribution", help="Encounter distribution: default or harsh.")] = "default",
+        "--distribution", help="Encounter distribution: default, harsh or manoeuvring.")
+    ] = "default",
     model: Annotated[str | None, typer.Option(
         "--model", help="Draw the intruders from an MIT Lincoln Laboratory encounter model "
                         "instead: paraglider, paramotor, glider, balloon, skydiving or vfr "
@@ -88,13 +98,11 @@ def compare(
 
     from ..campaign.compare import compare_runs, default_strategies, run_compare
     from ..campaign.daa_metrics import parse_threshold
-    from ..campaign.runner import MAX_ENCOUNTERS, RESULTS_NAME
+    from ..campaign.runner import RESULTS_NAME
     from ..campaign.store import OutputLock, write_json_atomic
 
-    if not 1 <= n <= MAX_ENCOUNTERS:
-        raise ConfigError("--n", f"must be from 1 to {MAX_ENCOUNTERS}")
-    if seed < 0:
-        raise ConfigError("--seed", "must be >= 0")
+    check_encounter_count(n)
+    check_seed(seed)
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "must be >= 1")
     if resume and overwrite:
@@ -122,8 +130,14 @@ def compare(
 
         source = model_source_option(ctx, model, profile, None, out)
     base = resolve_scenario(scenario) if scenario is not None else None
+    if base is not None:
+        from ..sim.simulator import check_flyable
+
+        check_flyable(base)  # an impossible set-up is refused before any flight
     note_first_compile()
     with OutputLock(out):
+        if overwrite:
+            drop_other_summaries(out, keep="comparison.json")
         result = run_compare(names, n, seed, scenario=base, distribution=distribution,
                              out_path=out / RESULTS_NAME, workers=workers,
                              scheduler=scheduler, resume=resume, overwrite=overwrite,

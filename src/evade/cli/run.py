@@ -116,6 +116,7 @@ def run(
     if daa is not None:
         from ..campaign.replay import export_daa
 
+        daa.parent.mkdir(parents=True, exist_ok=True)  # like --out, the folder named
         files["daa"] = str(export_daa(result, daa))
     from ..optim.solver import resolve_solver
 
@@ -145,8 +146,10 @@ def run(
     console.print(metrics_table(spec.name, {k: v for k, v in report.items() if k != "oracle"}))
     if "oracle" in report:
         console.print(oracle_line(report["oracle"], spec.volume))
-    console.print(f"[dim]wrote[/] {', '.join(Path(p).name for p in files.values())} "
-                  f"[dim]to[/] {folder}/")
+    inside = [Path(p) for p in files.values() if Path(p).parent == folder]
+    elsewhere = [p for p in files.values() if Path(p).parent != folder]
+    console.print(f"[dim]wrote[/] {', '.join(p.name for p in inside)} [dim]to[/] {folder}/"
+                  + "".join(f" [dim]and[/] {p}" for p in elsewhere))
     if as_json:
         sys.stdout.write(dumps(report) + "\n")
         sys.stdout.flush()

@@ -584,12 +584,21 @@ def _printable(part) -> str:
 
 
 def _describe(error: ValidationError, model: type[BaseModel]) -> ConfigError:
-    first = error.errors()[0]
+    errors = error.errors()
+    first = errors[0]
+    if first["type"].endswith("_type"):
+        # a union (volume: a name or [H, V]) reports every member it tried; the wrong-type
+        # member's complaint says least about a value of the other member's type
+        key = first["loc"][:1]
+        first = next((e for e in errors[1:] if e["loc"][:1] == key and
+                      not e["type"].endswith("_type")), first)
     loc = list(first["loc"])
     raw_loc = list(loc)
-    # a discriminated union (motion segments) adds its tag to the location: drop it
+    # a discriminated union (motion segments) adds its tag to the location, and a plain
+    # union the member's type ("constrained-str", "tuple[...]"): drop both
     loc = [p for i, p in enumerate(loc)
-           if not (p in MOTION_KINDS and i > 0 and isinstance(loc[i - 1], int))]
+           if not (p in MOTION_KINDS and i > 0 and isinstance(loc[i - 1], int))
+           and not (isinstance(p, str) and i > 0 and not p.isidentifier())]
     location = ".".join(_printable(p) for p in loc) or "scenario"
     message = first["msg"]
     if first["type"] == "extra_forbidden":

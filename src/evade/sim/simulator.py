@@ -412,6 +412,15 @@ def _sensing(scenario: Scenario):
     return sensor, tracker
 
 
+def check_flyable(scenario: Scenario) -> None:
+    """Raise the :class:`~evade.errors.ConfigError` that a flight of ``scenario`` would
+    raise for a physically impossible set-up (a host above its admissible speed or below
+    the ground, a bogey beyond its limits, a run beyond the memory budget:
+    :mod:`evade.sim.validation`), so that a campaign or a sweep of such flights is refused
+    before it starts. Builds the loop once (about 2 ms) and drops it."""
+    build_loop(scenario)
+
+
 def build_loop(scenario: Scenario, record_plans: bool = False) -> Loop:
     """Everything :func:`evade.sim.loop.fly` needs, from a validated scenario.
 
