@@ -1,11 +1,7 @@
 """``evade mavlink`` and ``evade sitl`` at the command line: one-line errors with exit code 2
-for bad input, and a real (short) run that prints its summary as JSON."""
+for bad input, and the help."""
 
 from __future__ import annotations
-
-import json
-import subprocess
-import sys
 
 import pytest
 
@@ -50,26 +46,5 @@ def test_help_lists_the_options(capsys):
         assert option in text
 
 
-def test_a_short_run_without_an_autopilot_reports_json(tmp_path):
-    """No autopilot answers: the companion waits (STARTING), commands nothing, and exits
-    after --duration with its summary as the last line of stdout."""
-    import socket
-
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "evade", "mavlink", "--connect", f"udpin:127.0.0.1:{port}",
-         "--duration", "1", "--json", "--out", str(out)],
-        capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert summary["phase"] == "STARTING" and summary["setpoints_sent"] == 0
-    assert summary["min_separation_m"] is None and summary["collision"] is None
-    assert summary["timing"]["periods"] >= 20
-    for key in ("deadline_misses", "setpoints_sent", "handback_s", "min_separation_m",
-                "collision"):
-        assert key in summary
-    assert (out / "companion.tlog").exists() and (out / "steps.parquet").exists()
+# a short run without an autopilot (exit 3 at --duration, its JSON summary and logs),
+# Ctrl-C (exit 130) and the numeric bounds: tests/mavlink/test_mavlink_bounds.py

@@ -110,11 +110,15 @@ def _fly(tmp_path, extra=None):
                                  max_messages=MAX_MESSAGES, max_aircraft=MAX_AIRCRAFT)
     scenario = builtin_scenario("head-on")
 
+    flown = threading.Event()  # SECONDS of flight after the compilation
+
     def companion():
         try:
+            # the duration bounds the whole run (a cold compile included); the flight
+            # itself ends SECONDS after the companion is ready (``flown``)
             result["summary"] = run_companion(
                 scenario, f"udpin:127.0.0.1:{port}", settings, out_dir=tmp_path,
-                duration=SECONDS, on_ready=lambda c: ready.set())
+                duration=300.0 + SECONDS, stop=flown, on_ready=lambda c: ready.set())
         except BaseException as error:  # the test fails on it below
             result["error"] = error
         finally:
@@ -124,9 +128,12 @@ def _fly(tmp_path, extra=None):
     thread = threading.Thread(target=companion)
     thread.start()
     assert ready.wait(300)
+    timer = threading.Timer(SECONDS, flown.set)
+    timer.start()
     sender = threading.Thread(target=autopilot.run, args=(stop, extra))
     sender.start()
     assert done.wait(120)
+    timer.cancel()
     stop.set()
     sender.join(10)
     thread.join(10)

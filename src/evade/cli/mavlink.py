@@ -7,16 +7,25 @@ Two terminals fly the head-on avoidance end to end over MAVLink in real time::
 
 Both follow the conventions of :mod:`evade.cli.common`: bad input is one line on
 stderr and exit code 2; ``--json`` prints one JSON object on stdout at exit (the
-rest goes to stderr). Ctrl-C (or SIGTERM) ends either normally, with its summary.
-pymavlink is needed (``pip install evade[mavlink]``).
+rest goes to stderr). Ctrl-C (or SIGTERM) ends either with its logs written and its
+summary printed, then ``error: interrupted`` and exit code 130. ``evade mavlink
+--duration S`` bounds the whole run's wall time, the compilation and the wait for the
+autopilot included; when no autopilot HEARTBEAT was heard in that time the run ends
+with its summary, one line ``error: no autopilot answered within --duration S: ...``
+and exit code 3 (:data:`EXIT_NO_AUTOPILOT`: not bad input, not a flight either).
+Without ``--duration`` the companion waits for its autopilot until Ctrl-C (there is no
+separate timeout for the first HEARTBEAT: a companion may well boot before its
+autopilot). pymavlink is needed (``pip install evade[mavlink]``).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import os
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -25,7 +34,14 @@ from rich.console import Console
 
 from ..errors import ConfigError
 from .app import app
-from .common import dumps, fmt, reported, resolve_scenario, safe_name
+from .common import EXIT_INTERRUPTED, dumps, fmt, report, reported, resolve_scenario, safe_name
+
+EXIT_NO_AUTOPILOT = 3
+"""``evade mavlink``: the duration ended without a HEARTBEAT from the autopilot."""
+
+MIN_ORIGIN_ALT_M, MAX_ORIGIN_ALT_M = -1000.0, 20000.0
+"""Altitudes of ``--origin`` [m MSL]: the range the companion accepts from the autopilot
+(:data:`evade.mavlink.convert.MIN_ALTITUDE_M`, ``MAX_ALTITUDE_M``)."""
 
 _AUTHORITY_HELP = ("companion: evade flies the evasion itself (GUIDED setpoints, then hands "
                    "back to the mission); autopilot: evade only reports COLLISION threats for "
@@ -43,9 +59,10 @@ def _origin(text: str | None, field: str = "--origin"):
     except ValueError:
         raise ConfigError(field, f"{text!r}: expected LAT,LON,ALT (deg, deg, m MSL)") from None
     if not (math.isfinite(lat) and -90 <= lat <= 90 and math.isfinite(lon)
-            and -180 <= lon <= 180 and math.isfinite(alt)):
+            and -180 <= lon <= 180 and MIN_ORIGIN_ALT_M <= alt <= MAX_ORIGIN_ALT_M):
         raise ConfigError(field, f"{text!r}: latitude in [-90, 90], longitude in "
-                                 "[-180, 180], finite altitude")
+                                 f"[-180, 180], altitude in [{MIN_ORIGIN_ALT_M:g}, "
+                                 f"{MAX_ORIGIN_ALT_M:g}] m MSL")
     return GeodeticOrigin(lat, lon, alt)
 
 
@@ -68,6 +85,21 @@ def _sigterm_as_interrupt() -> None:
         signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not the main thread (tests)
         pass
+
+
+def _end(code: int, message: str) -> None:
+    """Exit with ``code`` after the one line ``error: message``. While a compilation is
+    still running in its worker thread (the run ended first), ``os._exit``: tearing the
+    interpreter down under LLVM can crash; everything is flushed first."""
+    from ..mavlink.run import compiling
+
+    report(message, code)
+    if compiling():
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    raise typer.Exit(code)
 
 
 def _timing_line(timing: dict) -> str:
@@ -95,8 +127,10 @@ def mavlink(
         "--out", "-o", help="Folder for companion.tlog, steps.parquet, companion.log "
         "(default: out/mavlink/SCENARIO/).", file_okay=False, show_default=False)] = None,
     duration: Annotated[float | None, typer.Option(
-        "--duration", help="Stop after this many seconds (default: until the simulated "
-        "autopilot ends its run, or Ctrl-C).", show_default=False)] = None,
+        "--duration", help="Stop after this many seconds of wall time, compiling and "
+        "waiting for the autopilot included; exit code 3 if no autopilot answered by then "
+        "(default: until the simulated autopilot ends its run, or Ctrl-C).",
+        show_default=False)] = None,
     deadline_ms: Annotated[float | None, typer.Option(
         "--deadline-ms", help="Deadline of each period's solve after its scheduled start "
         "[ms] (default: 3/4 of the period).", show_default=False)] = None,
@@ -129,7 +163,8 @@ def mavlink(
     autopilot_action: Annotated[str, typer.Option(
         "--autopilot-action", help="With --authority autopilot: the COLLISION action of a "
         "HIGH threat (climb, hover, report).")] = "climb",
-    baud: Annotated[int, typer.Option("--baud", help="Serial baud rate.")] = 115200,
+    baud: Annotated[int, typer.Option("--baud", help="Serial baud rate (50 .. 4,000,000).")
+    ] = 115200,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log events to stderr.")
     ] = False,
 ):
@@ -141,11 +176,13 @@ def mavlink(
     SET_POSITION_TARGET_LOCAL_NED setpoints and hands back to the mission once the
     conflict is over.
     """
+    started = time.monotonic()  # --duration counts from here
     from ..mavlink import CompanionSettings
-    from ..mavlink.link import check_url
+    from ..mavlink.link import check_baud, check_url
     from ..mavlink.run import run_companion
 
     check_url(connect)
+    check_baud(baud)
     spec = resolve_scenario(scenario)
     settings = CompanionSettings(
         authority=authority, target_system=target_system, target_component=target_component,
@@ -164,7 +201,7 @@ def mavlink(
     console.print(f"[bold]evade mavlink[/]: {spec.name}, authority {authority}, {connect}; "
                   "compiling the planner ...")
     summary = run_companion(spec, connect, settings, out_dir=folder, duration=duration,
-                            baud=baud, on_ready=lambda c: console.print(
+                            baud=baud, started=started, on_ready=lambda c: console.print(
                                 "[dim]running; Ctrl-C to stop[/]"))
     console.print(
         f"takeovers {summary['takeovers']}, setpoints {summary['setpoints_sent']}, "
@@ -177,6 +214,15 @@ def mavlink(
     if as_json:
         sys.stdout.write(dumps(summary) + "\n")
         sys.stdout.flush()
+    if summary["interrupted"]:
+        _end(EXIT_INTERRUPTED, "interrupted")
+    if summary["ended_by"] == "duration" and not summary["autopilot_heard"]:
+        why = (f"no HEARTBEAT from system {target_system} component {target_component} "
+               f"on {connect}" if summary["compiled"] else
+               "the planner was still compiling (the first run compiles it, for minutes; "
+               "later runs load it from the cache): give a longer --duration")
+        _end(EXIT_NO_AUTOPILOT, f"no autopilot answered within --duration {duration:g} s: "
+                                f"{why}")
 
 
 def _mavlink_settings_check(settings, spec, duration) -> None:
@@ -210,10 +256,12 @@ def sitl(
         "--traffic-range", help="Send ADS-B only for bogeys within this range [m] (default: "
         "all).", show_default=False)] = None,
     telemetry_hz: Annotated[float, typer.Option(
-        "--telemetry-hz", help="Rate of LOCAL_POSITION_NED and ATTITUDE [Hz].")] = 25.0,
+        "--telemetry-hz", help="Rate of LOCAL_POSITION_NED and ATTITUDE [Hz, 0.01 .. 400; "
+        "at most once per control period].")] = 25.0,
     system_id: Annotated[int, typer.Option("--system-id", help="The autopilot's system id.")
     ] = 1,
-    baud: Annotated[int, typer.Option("--baud", help="Serial baud rate.")] = 115200,
+    baud: Annotated[int, typer.Option("--baud", help="Serial baud rate (50 .. 4,000,000).")
+    ] = 115200,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log events to stderr.")
     ] = False,
 ):
@@ -226,10 +274,11 @@ def sitl(
     from dataclasses import replace
 
     from ..mavlink import SitlSettings
-    from ..mavlink.link import check_url
+    from ..mavlink.link import check_baud, check_url
     from ..mavlink.run import run_sitl
 
     check_url(connect)
+    check_baud(baud)
     spec = resolve_scenario(scenario)
     settings = SitlSettings(system_id=system_id, wait_for_companion=wait,
                             traffic_range_m=traffic_range, telemetry_hz=telemetry_hz)
@@ -254,3 +303,5 @@ def sitl(
     if as_json:
         sys.stdout.write(dumps(summary) + "\n")
         sys.stdout.flush()
+    if summary["interrupted"]:
+        _end(EXIT_INTERRUPTED, "interrupted")

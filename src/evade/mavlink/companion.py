@@ -156,6 +156,23 @@ FALLBACK_TEXT = {Fallback.STALE_STATE: "stale own state", Fallback.STALE_TRAFFIC
                  Fallback.COMMAND_REFUSED: "mode change refused"}
 
 
+MAX_AGES = (
+    ("state_max_age_s", 10.0, "own state extrapolated further is a guess: 30 m off at "
+                              "3 m/s; the link is lost after 3 s"),
+    ("traffic_max_age_s", 60.0, "a traffic report that old is kilometres off; ArduPilot "
+                                "drops an ADS-B vehicle after 5 s"),
+)
+"""Upper bounds of the staleness limits [s] (the lower bound of each is > 0)."""
+
+INTEGER_RANGES = (
+    ("max_messages", 1, 10_000, "bounds a period's reading: 10,000 frames take far longer "
+                                "to parse than a 40 ms period"),
+    ("max_aircraft", 2, 64, "the planner's intruder tables; the scenario files' bound on "
+                            "bogeys"),
+)
+"""Integer settings and their bounds (inclusive)."""
+
+
 @dataclass(frozen=True)
 class CompanionSettings:
     """Settings of the companion (module doc); times in s, distances in m.
@@ -229,11 +246,20 @@ class CompanionSettings:
                 raise ConfigError(name, f"must be a number >= 0, got {value!r}")
         if deadline > period:
             raise ConfigError("deadline_s", f"must not exceed the period ({period} s)")
-        for name, low in (("miss_limit", 1), ("max_messages", 1), ("max_aircraft", 2),
-                          ("setpoint_lead", 0)):
+        for name, high, why in MAX_AGES:
             value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
+            if value > high:
+                raise ConfigError(name, f"must be at most {high:g} s ({why}), got {value!r}")
+        for name, low in (("miss_limit", 1), ("setpoint_lead", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ConfigError(name, f"must be an integer >= {low}, got {value!r}")
+        for name, low, high, why in INTEGER_RANGES:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or \
+                    not low <= value <= high:
+                raise ConfigError(name, f"must be an integer from {low} to {high} ({why}), "
+                                        f"got {value!r}")
         return replace(self, system_id=system_id, deadline_s=float(deadline))
 
 
@@ -1110,6 +1136,7 @@ class Companion:
             "handbacks": handbacks,
             "fallbacks": dict(self.fallbacks),
             "phase": self.phase.name,
+            "autopilot_heard": math.isfinite(self.heartbeat_time),
             "origin": None if self.origin is None else asdict(self.origin),
             "origin_source": self.origin_source,
             "route_source": getattr(self, "route_source", None),

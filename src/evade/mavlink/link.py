@@ -186,11 +186,45 @@ def check_url(url: str, field: str = "--connect") -> str:
                              "tcp:HOST:PORT, tcpin:HOST:PORT or a serial device (/dev/...)")
 
 
+MIN_BAUD = 50
+MAX_BAUD = 4_000_000
+"""Serial rates accepted [baud]: Linux termios' B50 ... B4000000 (ArduPilot's
+``SERIALn_BAUD`` tops out at 2 Mbaud, USB-serial adapters at 3-4 Mbaud)."""
+STANDARD_BAUDS = (50, 75, 110, 134, 150, 200, 300, 600, 1200, 1800, 2400, 4800, 9600,
+                  19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+                  1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000)
+"""The termios rates; another rate in range is passed on (pyserial sets a custom one)."""
+
+
+def check_baud(baud, field: str = "--baud") -> int:
+    """``baud`` if it is an integer serial rate in :data:`MIN_BAUD` .. :data:`MAX_BAUD`,
+    else :class:`ConfigError`."""
+    if isinstance(baud, bool) or not isinstance(baud, int) or \
+            not MIN_BAUD <= baud <= MAX_BAUD:
+        raise ConfigError(field, f"must be a serial rate from {MIN_BAUD} to {MAX_BAUD:,} baud "
+                                 f"(e.g. 57600, 115200, 921600), got {baud!r}")
+    return baud
+
+
+TCP_ATTEMPTS = 3
+"""Attempts of a refused TCP connection, 1 s apart (pymavlink's default)."""
+
+
 def open_transport(url: str, *, baud: int = 115200, system_id: int = 255,
-                   component_id: int = 0) -> MavutilTransport:
+                   component_id: int = 0, timeout: float | None = None) -> MavutilTransport:
     """Open ``url`` with ``mavutil.mavlink_connection`` (module doc); ConfigError if the
-    URL is not one of the supported forms, OSError if it cannot be opened."""
+    URL is not one of the supported forms or if it cannot be opened (a refused or timed
+    out TCP connection, a missing serial device: field ``--connect``).
+
+    ``timeout`` [s] bounds the opening of a TCP connection (None: the system's); the
+    other transports open at once.
+    """
+    import contextlib
+    import socket
+    import sys
+
     url = check_url(url)
+    baud = check_baud(baud)
     dialect()
     from pymavlink import mavutil
 
@@ -200,8 +234,29 @@ def open_transport(url: str, *, baud: int = 115200, system_id: int = 255,
         except ImportError:
             raise ConfigError("--connect", "a serial device needs pyserial "
                                            "(pip install pyserial)") from None
-    connection = mavutil.mavlink_connection(url, baud=baud, source_system=system_id,
-                                            source_component=component_id)
+    tcp = url.startswith("tcp:")
+    attempts, per_attempt = TCP_ATTEMPTS, None
+    if tcp and timeout is not None:
+        # attempts x per_attempt + (attempts - 1) s of pymavlink's pauses = timeout
+        timeout = max(float(timeout), 0.01)
+        attempts = int(min(TCP_ATTEMPTS, max(1, (timeout + 1) // 2)))
+        per_attempt = (timeout - (attempts - 1)) / attempts
+    previous = socket.getdefaulttimeout()
+    try:
+        # pymavlink prints its retries on stdout: that is the --json channel
+        with contextlib.redirect_stdout(sys.stderr):
+            if per_attempt is not None:
+                socket.setdefaulttimeout(per_attempt)
+            connection = mavutil.mavlink_connection(url, baud=baud, source_system=system_id,
+                                                    source_component=component_id,
+                                                    retries=attempts)
+    except OSError as error:
+        reason = error.strerror or str(error) or type(error).__name__
+        if isinstance(error, TimeoutError) or reason == "timed out":
+            reason = f"no answer within {timeout:g} s" if timeout is not None else "timed out"
+        raise ConfigError("--connect", f"{url}: cannot connect: {reason}") from None
+    finally:
+        socket.setdefaulttimeout(previous)
     return MavutilTransport(connection, datagram=url.startswith("udp"), url=url)
 
 

@@ -6,18 +6,31 @@ the cache) every kernel they use, so that no period pays for a compilation. Each
 when given a folder: ``<name>.tlog`` (every MAVLink message in and out),
 ``<name>.log`` (the event log), and a Parquet record (``steps.parquet``, one row per
 companion period; ``truth.parquet``, the SITL's truth). Both end on ``stop`` (a
-``threading.Event``), Ctrl-C or SIGTERM (as a normal end: the summary is still
-returned); the companion also after ``duration`` seconds or when the simulated
-autopilot announces the end of its run (``EV_END``); the SITL when it has flown the
-scenario.
+``threading.Event``), Ctrl-C or SIGTERM (the logs are still written and the summary
+returned, with ``interrupted`` true); the companion also when the simulated autopilot
+announces the end of its run (``EV_END``), or once ``duration`` seconds of wall time
+have passed since ``started``, whatever it was doing: compiling, opening a TCP
+connection, waiting for the autopilot's first HEARTBEAT or flying (the summary's
+``autopilot_heard`` then tells whether the autopilot ever answered); the SITL when it
+has flown the scenario.
+
+The compilation runs in a worker thread (:func:`warm_up`) while the calling thread
+waits for it, so that Ctrl-C and the duration end the run at once rather than after
+minutes of a cold compile (a signal that lands inside LLVM's callbacks is otherwise
+lost). If the run ends before the compilation does, :func:`compiling` stays true: the
+process should then end with ``os._exit`` (the command line does) rather than tear the
+interpreter down under a running compiler.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import threading
 import time
 from pathlib import Path
 
+from ..errors import ConfigError
 from .companion import STEP_COLUMNS, Companion, CompanionSettings
 from .link import Link, open_transport
 from .logs import StepLog, TlogWriter
@@ -25,6 +38,48 @@ from .realtime import PeriodicScheduler
 from .sitl import SimulatedAutopilot, SitlSettings
 
 logger = logging.getLogger("evade.mavlink")
+
+
+_warm_ups: list[threading.Thread] = []
+
+
+def compiling() -> bool:
+    """True while a :func:`warm_up` thread is still compiling (module doc)."""
+    return any(thread.is_alive() for thread in _warm_ups)
+
+
+def warm_up(work, deadline: float | None = None, poll: float = 0.25) -> bool:
+    """Run ``work()`` (the compilation) in a daemon thread and wait for it.
+
+    Returns True once ``work`` has returned (re-raising what it raised), False when
+    the monotonic clock reaches ``deadline`` first (the thread goes on: see
+    :func:`compiling`). ``KeyboardInterrupt`` reaches the caller at once (the waiting is
+    done in ``poll`` s slices).
+    """
+    failure: list[BaseException] = []
+
+    def target():
+        try:
+            work()
+        except BaseException as error:  # noqa: BLE001 - handed to the waiting thread
+            failure.append(error)
+
+    thread = threading.Thread(target=target, name="evade-warm-up", daemon=True)
+    _warm_ups[:] = [t for t in _warm_ups if t.is_alive()]
+    _warm_ups.append(thread)
+    thread.start()
+    while thread.is_alive():
+        wait = poll if deadline is None else min(poll, deadline - time.monotonic())
+        if wait <= 0:
+            return False
+        thread.join(wait)
+    if failure:
+        raise failure[0]
+    return True
+
+
+def _remaining(deadline: float | None) -> float | None:
+    return None if deadline is None else max(deadline - time.monotonic(), 0.0)
 
 
 def _file_log(folder: Path | None, name: str):
@@ -48,7 +103,8 @@ def _close_file_log(handler) -> None:
 
 def run_companion(scenario, url: str, settings: CompanionSettings | None = None, *,
                   out_dir=None, duration: float | None = None, baud: int = 115200,
-                  stop=None, transport=None, on_ready=None) -> dict:
+                  stop=None, transport=None, on_ready=None,
+                  started: float | None = None) -> dict:
     """Run the companion in real time against the autopilot at ``url`` (module doc).
 
     Parameters
@@ -57,17 +113,28 @@ def run_companion(scenario, url: str, settings: CompanionSettings | None = None,
     url : str, the MAVLink connection (:func:`evade.mavlink.link.open_transport`)
     settings : CompanionSettings
     out_dir : folder for companion.tlog, companion.log and steps.parquet (None: none)
-    duration : float [s] or None, stop after this long
+    duration : float [s] or None, stop once this much wall time has passed since
+        ``started``, compiling and waiting for the autopilot included (module doc)
     stop : threading.Event or None
     transport : an already opened transport (tests), instead of ``url``
     on_ready : callable (companion) -> None, called once the kernels are compiled
+    started : float [s, ``time.monotonic``] or None, when ``duration`` starts (default:
+        now; the command line passes its own start)
 
     Returns
     -------
-    dict, :meth:`Companion.summary` with ``timing`` (:class:`TimingStats`) and ``files``
+    dict, :meth:`Companion.summary` with ``timing`` (:class:`TimingStats`), ``files``,
+    ``interrupted``, ``compiled`` (False when the run ended before the compilation) and
+    ``ended_by`` (``"duration"``, ``"interrupted"``, ``"sitl_end"`` or ``"stop"``)
     """
     dt = float(scenario.planner.dt)
     settings = (settings or CompanionSettings()).validated(dt)
+    if duration is not None and not (isinstance(duration, (int, float))
+                                     and math.isfinite(duration) and duration > 0):
+        raise ConfigError("duration", f"must be a positive number of seconds, got "
+                                      f"{duration!r}")
+    deadline = None if duration is None else \
+        (time.monotonic() if started is None else float(started)) + float(duration)
     folder = None if out_dir is None else Path(out_dir)
     files = {}
     if folder is not None:
@@ -75,35 +142,50 @@ def run_companion(scenario, url: str, settings: CompanionSettings | None = None,
         files = {"tlog": str(folder / "companion.tlog"), "steps": str(folder / "steps.parquet"),
                  "log": str(folder / "companion.log")}
     handler = _file_log(folder, "companion")
-    if transport is None:
-        transport = open_transport(url, baud=baud, system_id=settings.system_id,
-                                   component_id=settings.component_id)
+    try:
+        if transport is None:
+            transport = open_transport(url, baud=baud, system_id=settings.system_id,
+                                       component_id=settings.component_id,
+                                       timeout=_remaining(deadline))
+    except BaseException:
+        _close_file_log(handler)
+        raise
     tlog = TlogWriter(files["tlog"]) if folder is not None else None
     link = Link(transport, system_id=settings.system_id, component_id=settings.component_id,
                 clock=time.monotonic, tlog=tlog)
     step_log = StepLog(files["steps"], STEP_COLUMNS) if folder is not None else None
     interrupted = False
+    compiled = False
+    ended_by = "stop"
     scheduler = PeriodicScheduler(dt, settings.deadline_s)
     companion = None
     try:
         companion = Companion(scenario, link, settings, clock=time.monotonic,
                               step_log=step_log)
-        companion.warm_up()
-        if on_ready is not None:
-            on_ready(companion)
-        scheduler.start()
-        while stop is None or not stop.is_set():
+        logger.info("warm-up: compiling (or loading) the planner's kernels")
+        compiled = warm_up(companion.warm_up, deadline)
+        if not compiled:
+            ended_by = "duration"
+            logger.info("the duration ended while the planner was still compiling")
+        else:
+            if on_ready is not None:
+                on_ready(companion)
+            scheduler.start()
+        while compiled and (stop is None or not stop.is_set()):
+            if deadline is not None and time.monotonic() >= deadline:
+                ended_by = "duration"
+                break
             tick = scheduler.wait()
             companion.step(tick)
             scheduler.finish(tick, missed=companion.missed_last)
             if companion.sitl_ended:
-                break
-            if duration is not None and tick.scheduled - scheduler.t0 >= duration:
+                ended_by = "sitl_end"
                 break
             if tlog is not None and tick.index % 25 == 0:
                 tlog.flush()
     except KeyboardInterrupt:
         interrupted = True
+        ended_by = "interrupted"
     finally:
         link.close()
         if step_log is not None:
@@ -113,7 +195,7 @@ def run_companion(scenario, url: str, settings: CompanionSettings | None = None,
         raise KeyboardInterrupt
     summary = companion.summary()
     summary.update(connect=url, timing=scheduler.stats().to_dict(), interrupted=interrupted,
-                   files=files)
+                   compiled=compiled, ended_by=ended_by, files=files)
     return summary
 
 
@@ -134,9 +216,13 @@ def run_sitl(scenario, url: str, settings: SitlSettings | None = None, *, out_di
         files = {"tlog": str(folder / "sitl.tlog"), "truth": str(folder / "truth.parquet"),
                  "log": str(folder / "sitl.log")}
     handler = _file_log(folder, "sitl")
-    if transport is None:
-        transport = open_transport(url, baud=baud, system_id=settings.system_id,
-                                   component_id=settings.component_id)
+    try:
+        if transport is None:
+            transport = open_transport(url, baud=baud, system_id=settings.system_id,
+                                       component_id=settings.component_id)
+    except BaseException:
+        _close_file_log(handler)
+        raise
     tlog = TlogWriter(files["tlog"]) if folder is not None else None
     link = Link(transport, system_id=settings.system_id, component_id=settings.component_id,
                 clock=time.monotonic, tlog=tlog)
@@ -148,8 +234,12 @@ def run_sitl(scenario, url: str, settings: SitlSettings | None = None, *, out_di
         # compile (or load) what the periods call, before the first one is timed
         from ..sim.separation import segment_min_distance
 
-        autopilot.plant.advance(autopilot.x, np.zeros(4), autopilot.wind)
-        segment_min_distance(1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        def compile_kernels():
+            autopilot.plant.advance(autopilot.x, np.zeros(4), autopilot.wind)
+            segment_min_distance(1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+        logger.info("warm-up: compiling (or loading) the plant's kernels")
+        warm_up(compile_kernels)
         if on_ready is not None:
             on_ready(autopilot)
         scheduler.start()

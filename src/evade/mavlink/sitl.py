@@ -128,6 +128,14 @@ _FINAL_DECELERATION = 1.0  # m/s^2 toward the final waypoint
 _SETPOINT_EXTRAPOLATION = 0.5  # s
 
 
+MIN_RATE_HZ = 0.01
+MAX_RATE_HZ = 400.0
+"""Bounds of the SITL's message rates [Hz]. 400 Hz is ArduCopter's main loop rate
+(``SCHED_LOOP_RATE``), faster than any stream an autopilot sends (ArduPilot's ``SRn_``
+stream rates stop at 50 Hz); the SITL sends a message at most once per control period in
+any case (25 Hz at the default 40 ms). 0.01 Hz is one message every 100 s."""
+
+
 @dataclass(frozen=True)
 class SitlSettings:
     """Settings of the simulated autopilot (module doc); times in s, rates in Hz."""
@@ -151,8 +159,15 @@ class SitlSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= 255:
                 raise ConfigError(name, f"must be an integer in 1..255, got {value!r}")
-        for name in ("telemetry_hz", "global_hz", "adsb_hz", "acceptance_radius_m",
-                     "guided_timeout_s", "avoid_climb_m_s", "avoid_recovery_s"):
+        for name in ("telemetry_hz", "global_hz", "adsb_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and
+                                               MIN_RATE_HZ <= value <= MAX_RATE_HZ):
+                raise ConfigError(name, f"must be a rate from {MIN_RATE_HZ:g} to "
+                                        f"{MAX_RATE_HZ:g} Hz (at most an autopilot's main "
+                                        f"loop rate), got {value!r}")
+        for name in ("acceptance_radius_m", "guided_timeout_s", "avoid_climb_m_s",
+                     "avoid_recovery_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(name, f"must be a positive number, got {value!r}")
