@@ -129,7 +129,7 @@ def test_a_campaign_of_10_to_the_30_is_refused(tmp_path, capsys):
         main(["campaign", "--n", str(10**30), "--out", str(tmp_path / "c"), "--no-progress"])
     assert info.value.code == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("error: n"), err
+    assert err.count("\n") == 1 and err.startswith("error: --n"), err
 
 
 def test_a_caution_radius_of_1e12_is_refused_and_figures_clip_anyway():

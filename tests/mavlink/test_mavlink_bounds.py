@@ -32,13 +32,47 @@ GRACE = 5.0  # s a run may take beyond its --duration (interpreter start, import
 
 
 @pytest.fixture(scope="module")
-def warm_cache():
+def warm_cache(tmp_path_factory):
     """The companion's and the SITL's kernels in the numba cache (minutes if it is cold,
-    about 2 s if not), so that a subprocess loads rather than compiles them."""
+    seconds if not), so that a subprocess loads rather than compiles them.
+
+    The companion's are those its own warm-up compiles, so the fixture runs the very
+    command the tests run, until it says it is running (its warm-up is over), then
+    stops it; the SITL's come from a lock-step flight."""
     from evade.mavlink.loopback import fly_lockstep
     from evade.sim import builtin_scenario
 
     fly_lockstep(builtin_scenario("head-on"), max_periods=3)
+    out = tmp_path_factory.mktemp("warm-companion")
+    process = subprocess.Popen(
+        _evade("mavlink", "--connect", f"udpin:127.0.0.1:{_free_port()}", "--duration",
+               "1500", "--out", str(out)),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_sigint_default)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in process.stderr],
+                     daemon=True).start()
+    deadline = time.monotonic() + 1500.0
+    try:
+        while time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=1.0)
+            except queue.Empty:
+                if process.poll() is not None:
+                    break
+                continue
+            if "running; Ctrl-C to stop" in line:
+                break
+        else:
+            pytest.fail("the companion's warm-up did not end within 1500 s")
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 def _free_port(kind=socket.SOCK_DGRAM) -> int:
@@ -93,14 +127,14 @@ def _logs_written(folder, names=("companion.tlog", "steps.parquet", "companion.l
 def test_duration_bounds_the_wait_for_an_autopilot_that_never_answers(tmp_path, warm_cache):
     """Nothing on the other end: the companion listens, commands nothing, and ends at
     --duration with exit 3, its summary (JSON on stdout) and its logs."""
-    duration = 3.0
+    duration = 8.0  # the cache's load (about 1.5 s idle, more on a busy machine) fits
     out = tmp_path / "out"
     proc, _ = _run(["mavlink", "--connect", f"udpin:127.0.0.1:{_free_port()}",
                     "--duration", str(duration), "--json", "--out", str(out)],
                    limit=duration + GRACE)
     assert proc.returncode == 3, proc.stderr
     line = _last_line(proc.stderr)
-    assert line.startswith("error: no autopilot answered within --duration 3 s"), line
+    assert line.startswith("error: no autopilot answered within --duration 8 s"), line
     assert "no HEARTBEAT from system 1 component 1" in line, line
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["autopilot_heard"] is False and summary["ended_by"] == "duration"
