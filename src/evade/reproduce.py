@@ -33,6 +33,7 @@ import os
 import uuid
 from pathlib import Path
 
+from .campaign.store import write_text_atomic
 from .errors import ConfigError
 from .sim.library import builtin_names, builtin_scenario
 from .sim.simulator import simulate
@@ -145,19 +146,8 @@ class ReproduceInterrupted(KeyboardInterrupt):
         super().__init__(text)
 
 
-def _write_text(path: Path, text: str, newline: str | None = None) -> None:
-    """``text`` to ``path`` through a temporary file and a rename (never half-written)."""
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(temporary, "w", newline=newline) as handle:
-            handle.write(text)
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)
-
-
 def _write_row(out: Path, name: str, row: dict) -> None:
-    _write_text(out / ENCOUNTERS / f"{name}.json", json.dumps(row, indent=1) + "\n")
+    write_text_atomic(out / ENCOUNTERS / f"{name}.json", json.dumps(row, indent=1) + "\n")
 
 
 def _csv(rows) -> str:
@@ -176,8 +166,8 @@ def _write_partial(out: Path, rows: dict, names: list[str]) -> None:
               "note": "an interrupted evade reproduce: table.md and table.csv are written "
                       "once every encounter is flown (--resume flies the missing ones)",
               "rows": flown}
-    _write_text(out / PARTIAL_TABLES[0], json.dumps(record, indent=1) + "\n")
-    _write_text(out / PARTIAL_TABLES[1],
+    write_text_atomic(out / PARTIAL_TABLES[0], json.dumps(record, indent=1) + "\n")
+    write_text_atomic(out / PARTIAL_TABLES[1],
                 f"**Partial table**: {len(flown)} of {len(names)} encounters flown; missing: "
                 f"{', '.join(missing) or 'none'}.\n\n" + _markdown(flown))
 
@@ -263,8 +253,8 @@ def reproduce(out_dir, progress=None, figures: bool = True, *, resume: bool = Fa
             if progress:
                 progress(len(names), len(names), "figures")
             table = [rows[name] for name in names]
-            _write_text(out / TABLES[0], _csv(table), newline="")
-            _write_text(out / TABLES[1], _markdown(table))
+            write_text_atomic(out / TABLES[0], _csv(table), newline="")
+            write_text_atomic(out / TABLES[1], _markdown(table))
             for partial in PARTIAL_TABLES:
                 (out / partial).unlink(missing_ok=True)
             complete = True

@@ -71,6 +71,13 @@ def test_run_headon_json_on_stdout(headon):
     assert Path(report["output_dir"]) == out
     # the human-readable table went to stderr
     assert "min separation" in proc.stderr
+    # the protected volume, in continuous time
+    volume = report["volume"]
+    assert (volume["name"], volume["horizontal_m"], volume["vertical_m"]) == ("snmac", 15.24,
+                                                                             4.572)
+    assert volume["entered"] == (volume["min_margin"] < 1.0)
+    assert volume["min_margin"] > 0.0 and 0.0 <= volume["min_margin_time_s"] <= 30.0
+    assert "snmac volume" in proc.stderr and "least margin" in proc.stderr
 
 
 def test_run_judges_a_single_encounter_against_the_escape_oracle(headon):

@@ -26,8 +26,6 @@ import time
 
 import pytest
 
-from evade.cli import main
-
 GRACE = 5.0  # s a run may take beyond its --duration (interpreter start, imports, exit)
 
 
@@ -324,63 +322,7 @@ def test_sitl_ctrl_c_exits_130_after_writing_the_truth(tmp_path, warm_cache):
     _logs_written(out, ("sitl.tlog", "truth.parquet", "sitl.log"))
 
 
-# --------------------------------------------------------------------------------------
-# numbers out of range: one line, exit 2
-
-
-@pytest.mark.parametrize("args, field", [
-    # rates, baud
-    (["sitl", "--telemetry-hz", "1e9"], "telemetry_hz"),
-    (["sitl", "--telemetry-hz", "401"], "telemetry_hz"),
-    (["sitl", "--telemetry-hz", "nan"], "telemetry_hz"),
-    (["sitl", "--telemetry-hz", "inf"], "telemetry_hz"),
-    (["sitl", "--telemetry-hz", "-25"], "telemetry_hz"),
-    (["sitl", "--telemetry-hz", "1e-320"], "telemetry_hz"),
-    (["mavlink", "--baud", "0"], "--baud"),
-    (["mavlink", "--baud", "-115200"], "--baud"),
-    (["mavlink", "--baud", "49"], "--baud"),
-    (["mavlink", "--baud", "4000001"], "--baud"),
-    (["mavlink", "--baud", "99999999999999999999999"], "--baud"),
-    (["sitl", "--baud", "0"], "--baud"),
-    # the companion's other numbers
-    (["mavlink", "--duration", "0"], "--duration"),
-    (["mavlink", "--duration", "nan"], "--duration"),
-    (["mavlink", "--duration", "inf"], "--duration"),
-    (["mavlink", "--deadline-ms", "0"], "deadline_s"),
-    (["mavlink", "--deadline-ms", "nan"], "deadline_s"),
-    (["mavlink", "--deadline-ms", "-5"], "deadline_s"),
-    (["mavlink", "--miss-limit", "-3"], "miss_limit"),
-    (["mavlink", "--state-max-age", "0"], "state_max_age_s"),
-    (["mavlink", "--state-max-age", "nan"], "state_max_age_s"),
-    (["mavlink", "--state-max-age", "inf"], "state_max_age_s"),
-    (["mavlink", "--state-max-age", "1e300"], "state_max_age_s"),
-    (["mavlink", "--traffic-max-age", "-1"], "traffic_max_age_s"),
-    (["mavlink", "--traffic-max-age", "1e300"], "traffic_max_age_s"),
-    (["mavlink", "--max-messages", "0"], "max_messages"),
-    (["mavlink", "--max-messages", "99999999999999999999"], "max_messages"),
-    (["mavlink", "--max-aircraft", "1"], "max_aircraft"),
-    (["mavlink", "--max-aircraft", "100000"], "max_aircraft"),
-    (["mavlink", "--target-system", "0"], "target_system"),
-    (["mavlink", "--target-system", "256"], "target_system"),
-    (["mavlink", "--target-component", "-1"], "target_component"),
-    (["mavlink", "--system-id", "300"], "system_id"),
-    (["mavlink", "--component-id", "0"], "component_id"),
-    (["mavlink", "--origin", "0,0,1e300"], "--origin"),
-    (["mavlink", "--origin", "0,0,nan"], "--origin"),
-    # the SITL's other numbers
-    (["sitl", "--origin", "0,0,1e300"], "--origin"),
-    (["sitl", "--system-id", "0"], "system_id"),
-    (["sitl", "--traffic-range", "nan"], "traffic_range_m"),
-    (["sitl", "--traffic-range", "0"], "traffic_range_m"),
-])
-def test_out_of_range_numbers_are_one_line_and_exit_2(capsys, args, field):
-    with pytest.raises(SystemExit) as exit_info:
-        main(args)
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and field in lines[0], err
+# numbers out of range (one line, exit 2): tests/mavlink/test_mavlink_cli.py
 
 
 def test_bounds_at_the_api():

@@ -14,6 +14,7 @@ from evade.sim.separation import (
     cylinder_entry,
     segment_closest_approach,
     segment_min_distance,
+    volume_margin,
 )
 
 FINE = 20001  # samples per period of the brute-force references
@@ -119,6 +120,44 @@ def test_cylinder_entry_matches_a_dense_reference(seed, radius, half_height):
     else:
         # a stay shorter than the dense grid can resolve is the only admissible difference
         assert not inside or duration < 1e-3
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.integers(0, 2**31 - 1), st.floats(2.0, 30.0), st.floats(1.0, 10.0))
+def test_volume_margin_matches_a_dense_reference(seed, radius, half_height):
+    """The least ``max(rho / R, |dz| / H)`` in closed form: never above the dense grid's
+    minimum (it is attained on the segment), and within the grid's resolution of it."""
+    time, host, intruders = _random_run(seed)
+    out = volume_margin(time, host, intruders, radius, half_height)
+    t, rel = _dense(time, host, intruders)
+    dense = np.maximum(np.hypot(rel[..., 0], rel[..., 1]) / radius,
+                       np.abs(rel[..., 2]) / half_height)
+    assert out["min_margin"] <= dense.min() + 1e-12
+    assert out["min_margin"] == pytest.approx(dense.min(), abs=1e-3)
+    k, b = np.unravel_index(np.argmin(dense), dense.shape)
+    assert out["bogey"] == b or dense[:, out["bogey"]].min() == pytest.approx(dense.min(),
+                                                                              abs=1e-3)
+    # inside the cylinder at some instant exactly when the least margin is below 1
+    inside, _, duration = cylinder_entry(time, host, intruders, radius, half_height)
+    if out["min_margin"] < 1.0 - 1e-6:
+        assert inside
+    elif out["min_margin"] > 1.0 + 1e-6:
+        assert not inside
+
+
+def test_volume_margin_sees_a_pass_between_samples():
+    """Both samples 20 m away horizontally, 1 m apart vertically: the pass through the
+    host between them has margin 1 / H at its middle."""
+    time = np.array([0.0, 1.0])
+    host = np.zeros((2, 3))
+    bogey = np.array([[[-20.0, 0.0, 1.0]], [[20.0, 0.0, 1.0]]])
+    out = volume_margin(time, host, bogey, 15.24, 4.572)
+    assert out["min_margin"] == pytest.approx(1.0 / 4.572)
+    assert out["time_s"] == pytest.approx(0.5, abs=0.07)  # anywhere with rho < R / H
+    assert out["bogey"] == 0
+    none = volume_margin(time, host, np.zeros((2, 0, 3)), 15.24, 4.572)
+    assert none == {"min_margin": math.inf, "time_s": none["time_s"], "bogey": -1}
+    assert math.isnan(none["time_s"])
 
 
 def test_separation_metrics_and_thresholds_use_continuous_time():

@@ -413,3 +413,23 @@ def test_a_changed_key_that_does_not_exist_is_answered_with_the_nearest_one():
         with pytest.raises(ConfigError) as info:
             base.with_changes(**{key: 1.0})
         assert info.value.field == key and info.value.reason == reason
+
+
+def test_one_seed_bound_for_the_schema_and_every_caller():
+    """``Scenario.seed``, the campaigns and the command line share ``MAX_SEED``."""
+    from evade.campaign.distribution import sample_encounter
+    from evade.cli.common import check_seed as check_cli_seed
+
+    assert schema.MAX_SEED == 2**63 - 1
+    for good in (0, np.int64(7), schema.MAX_SEED):
+        schema.check_seed(good)
+    assert scenario_from_dict({"seed": schema.MAX_SEED}).seed == schema.MAX_SEED
+    with pytest.raises(ConfigError, match="seed"):
+        scenario_from_dict({"seed": schema.MAX_SEED + 1})
+    for bad in (-1, schema.MAX_SEED + 1, 1.5, True, "3"):
+        with pytest.raises(ConfigError, match=r"^seed: must be an integer from 0 to"):
+            schema.check_seed(bad)
+    with pytest.raises(ConfigError, match=r"^--seed: must be an integer"):
+        check_cli_seed(-1)
+    with pytest.raises(ConfigError, match=r"^seed: must be an integer"):
+        sample_encounter(seed=schema.MAX_SEED + 1)

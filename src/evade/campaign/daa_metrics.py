@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..frames import FEET
-from ..sim.separation import continuous_separation, cylinder_entry
+from ..sim.separation import continuous_separation, cylinder_entry, volume_margin
 from ..volumes import VOLUMES, ProtectedVolume, protected_volume
 
 FOOT = FEET  # m
@@ -102,6 +102,28 @@ def separation_metrics(time, host_position, bogey_position, collision_radius: fl
         out[f"{prefix}_time_s"] = first
         out[f"{prefix}_duration_s"] = duration
     return out
+
+
+def volume_report(result, volume) -> dict:
+    """The protected volume in one run, in continuous time (``evade run``'s ``volume``).
+
+    Keys: the volume's ``name``, ``horizontal_m`` and ``vertical_m`` [m]; ``entered``
+    (an intruder inside at some instant), ``entry_time_s`` (NaN if never) and
+    ``inside_s`` (time with at least one intruder inside) [s]; ``min_margin``, the least
+    ``max(rho / R, |dz| / H)`` (< 1 inside; inf without intruders), with its
+    ``min_margin_time_s`` [s] and ``min_margin_bogey`` (-1 without intruders).
+    """
+    volume = protected_volume(volume)
+    inside, first, duration = cylinder_entry(result.time, result.host_position,
+                                             result.bogey_position, volume.horizontal_m,
+                                             volume.vertical_m)
+    least = volume_margin(result.time, result.host_position, result.bogey_position,
+                          volume.horizontal_m, volume.vertical_m)
+    return {"name": volume.name, "horizontal_m": volume.horizontal_m,
+            "vertical_m": volume.vertical_m, "entered": bool(inside),
+            "entry_time_s": float(first), "inside_s": float(duration),
+            "min_margin": least["min_margin"], "min_margin_time_s": least["time_s"],
+            "min_margin_bogey": least["bogey"]}
 
 
 RUN_METRIC_KEYS = (

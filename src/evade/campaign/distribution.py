@@ -122,7 +122,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ConfigError
-from ..sim.scenario import Scenario, scenario_from_dict
+from ..sim.scenario import Scenario, check_seed, scenario_from_dict
 
 _PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 _NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -287,8 +287,7 @@ def sample_encounter(distribution: EncounterDistribution | None = None, seed: in
     """
     d = distribution if distribution is not None else EncounterDistribution()
     seed = int(seed)
-    if not 0 <= seed < 2**63:
-        raise ConfigError("seed", "must be in [0, 2**63)")
+    check_seed(seed)
     rng = np.random.default_rng(seed)
     count = int(rng.choice(len(d.bogey_count_probabilities),
                            p=np.asarray(d.bogey_count_probabilities))) + 1

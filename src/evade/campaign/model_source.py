@@ -135,6 +135,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ConfigError, EvadeError, unknown_name
+from ..sim.scenario import check_seed
 from .distribution import ROUTE_MARGIN_M, encounter_seed
 from .encounter_models import (
     MODEL_NAMES,
@@ -497,8 +498,7 @@ class ModelSource:
         from ..traffic.recorded import RecordedTrajectory
 
         seed = int(seed)
-        if not 0 <= seed < 2**63:
-            raise ConfigError("seed", "must be in [0, 2**63)")
+        check_seed(seed)
         cached = self._drawn.get(seed)
         if cached is not None:
             return cached

@@ -55,6 +55,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..errors import ConfigError
+from ..sim.scenario import check_seed
 from .daa_metrics import (
     DEFAULT_NMAC,
     DEFAULT_WELL_CLEAR,
@@ -468,9 +469,7 @@ def run_campaign(distribution: EncounterDistribution | None = None, n: int = 100
     distribution = distribution if distribution is not None else EncounterDistribution()
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not 1 <= n <= MAX_ENCOUNTERS:
         raise ConfigError("n", f"must be an integer from 1 to {MAX_ENCOUNTERS}")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or \
-            not 0 <= seed < 2**63:
-        raise ConfigError("seed", "must be an integer from 0 to 2**63 - 1")
+    check_seed(seed)
     if workers is not None and int(workers) < 1:
         raise ConfigError("workers", "must be >= 1")
     check_scheduler(scheduler)

@@ -210,16 +210,23 @@ def jsonable(value):
     return value
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write ``data`` as indented JSON to ``path`` through a temporary file and a rename."""
+def write_text_atomic(path: Path, text: str, newline: str | None = None) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it and a rename, so the
+    file is never seen half-written (``newline`` as for :func:`open`)."""
     path = Path(path)
     temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     try:
-        temporary.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
+        with open(temporary, "w", newline=newline) as handle:
+            handle.write(text)
         os.replace(temporary, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
             temporary.unlink()
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as indented JSON to ``path`` (:func:`write_text_atomic`)."""
+    write_text_atomic(path, json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
 
 
 def to_pandas(table: pa.Table):

@@ -173,16 +173,12 @@ def drop_other_summaries(out: Path, keep: str) -> None:
             (out / name).unlink(missing_ok=True)
 
 
-MAX_SEED = 2**63 - 1
-"""Largest seed of a run or a campaign (numpy's generators take 64-bit seeds; the scenario
-schema's bound)."""
-
-
 def check_seed(seed: int, field: str = "--seed") -> None:
-    """Raise a :class:`ConfigError` naming ``field`` unless 0 <= ``seed`` <= :data:`MAX_SEED`."""
-    if not 0 <= seed <= MAX_SEED:
-        raise ConfigError(field, f"must be an integer from 0 to {MAX_SEED} (2**63 - 1), "
-                                 f"got {seed}")
+    """Raise a :class:`ConfigError` naming ``field`` unless 0 <= ``seed`` <=
+    :data:`evade.sim.scenario.MAX_SEED` (the scenario schema's bound)."""
+    from ..sim.scenario import check_seed as check_scenario_seed
+
+    check_scenario_seed(seed, field)
 
 
 def check_encounter_count(n: int, low: int = 1, field: str = "--n") -> None:
@@ -246,6 +242,16 @@ def metrics_table(name: str, metrics: dict) -> Table:
     table.add_row("  horizontal / vertical",
                   f"{fmt(m.get('horizontal_separation_at_min_m'))} / "
                   f"{fmt(m.get('vertical_separation_at_min_m'))} m")
+    volume = m.get("volume")
+    if isinstance(volume, dict) and math.isfinite(volume.get("min_margin") or math.inf):
+        size = f"{volume['name']} volume ({volume['horizontal_m']:g} / {volume['vertical_m']:g} m)"
+        if volume["entered"]:
+            table.add_row(size, f"[bold red]entered[/] at {fmt(volume['entry_time_s'], 's')}, "
+                                f"{fmt(volume['inside_s'], 's')} inside")
+        else:
+            table.add_row(size, "[green]clear[/]")
+        table.add_row("  least margin (< 1 inside)",
+                      f"{volume['min_margin']:.2f} at {fmt(volume['min_margin_time_s'], 's')}")
     table.add_row("max deviation from route", fmt(m.get("max_deviation_m"), "m"))
     table.add_row("rms deviation", fmt(m.get("rms_deviation_m"), "m"))
     rejoin = (f"yes, {fmt(m.get('rejoin_time_s'), 's', 1)} after closest approach"

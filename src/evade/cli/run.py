@@ -126,6 +126,9 @@ def run(
               "solver": {"setting": spec.planner.solver, "method": method,
                          "preconditioner": preconditioner, "horizon": spec.planner.horizon},
               "output_dir": str(folder), "files": files}
+    from ..campaign.daa_metrics import volume_report
+
+    report["volume"] = volume_report(result, spec.volume)
     if oracle and spec.avoidance and spec.bogeys and not spec.hosts:
         from ..campaign.daa_metrics import oracle_verdict
 

@@ -6,12 +6,21 @@ Panels (all read from a :class:`~evade.sim.SimulationResult`):
     track coloured by supervisor mode (NORMAL / EVASION / EVASION-critical), the
     bogey tracks, a few of the MPC's planned trajectories (when the run recorded
     them), the two aircraft at the time of minimum separation joined by a line,
-    and the sigma_c / sigma_a / collision circles around the bogey at that time;
-(b) distance to each bogey versus time, on a log axis, with the thresholds
-    sigma_c, sigma_a and the collision radius, EVASION intervals shaded and
-    critical intervals shaded darker;
-(c) a mode timeline strip (tie-break events marked);
-(d) altitude of every aircraft and the host's deviation from its route.
+    and the threshold circles around the bogey at that time;
+(b) distance to each bogey versus time, on a log axis, with the thresholds,
+    EVASION intervals shaded and critical intervals shaded darker;
+(c) the protected-volume margin ``max(rho / R, |dz| / H)`` to each bogey (the
+    scenario's ``volume``, the sNMAC cylinder by default; below 1 is inside), with
+    the intervals inside it, in continuous time, shaded;
+(d) a mode timeline strip (tie-break events marked);
+(e) altitude of every aircraft and the host's deviation from its route.
+
+The thresholds follow the behaviour profile (:mod:`evade.profiles`). With the
+paper's distance rules they are sigma_c, sigma_a and the collision radius, and
+"critical" means a predicted separation below sigma_a. With the daa profile's
+volume rules sigma_a plays no part: the circles are sigma_c, the protected
+volume's radius and the collision radius, "critical" means that the plan enters
+the volume the planner keeps clear (grown by its margin, drawn in panel (c)).
 
 Every axis clips to the scene (the tracks and the encounter), whatever the
 scenario's radii: a threshold circle much larger than the map is left out (its
@@ -112,6 +121,19 @@ def _closest(result):
     return int(k), int(bogey)
 
 
+def _volume_rules(scenario):
+    """``(shaped, volume, grown)``: whether the planner works to the protected volume (the
+    daa profile), the scenario's volume and the one the planner keeps clear."""
+    from ..profiles import resolve
+
+    values = resolve(scenario)
+    return bool(values["volume_shaped"]), values["volume"], values["grown"]
+
+
+def _critical_label(shaped: bool) -> str:
+    return "critical (plan enters the volume)" if shaped else "critical (< σa)"
+
+
 def _plan_indices(result, count: int = 6) -> np.ndarray:
     """A few steps whose planned trajectories are worth drawing."""
     plans = getattr(result, "plans", None)
@@ -144,9 +166,10 @@ def _direction_arrow(ax, track, color, start: int = 0):
                 zorder=6)
 
 
-def _map_limits(result, closest, sigma_a):
+def _map_limits(result, closest, inner_radius):
     """Data limits ``(x0, x1, y0, y1)`` that hold the host track, the approach of every
-    bogey and the sigma_a circle at the minimum separation."""
+    bogey and the inner threshold circle (sigma_a, or the volume's radius) at the minimum
+    separation."""
     points = [np.asarray(result.host_position)[:, :2]]
     separation = np.asarray(result.separation)
     bogeys = np.asarray(result.bogey_position)
@@ -157,9 +180,9 @@ def _map_limits(result, closest, sigma_a):
     if closest is not None:
         k, l = closest
         centre = bogeys[k, l, :2]
-        # the sigma_a circle frames the encounter, but never widens the scene much
+        # the inner circle frames the encounter, but never widens the scene much
         span = float(np.max(scene.max(axis=0) - scene.min(axis=0)))
-        reach = min(1.6 * sigma_a, max(span, 20.0))
+        reach = min(1.6 * inner_radius, max(span, 20.0))
         points.append(centre + np.array([[-reach, -reach], [reach, reach]]))
     points = np.concatenate([p for p in points if len(p)])
     low, high = points.min(axis=0), points.max(axis=0)
@@ -193,8 +216,11 @@ def _label_point(centre, radius, limits):
 
 def _draw_map(ax, result, closest, limits):
     scenario = result.scenario
+    shaped, volume, _ = _volume_rules(scenario)
     sigma_c = scenario.supervisor.caution_radius
-    sigma_a = scenario.supervisor.safety_radius
+    # the inner circle: sigma_a with the paper's distance rules, the volume's radius else
+    inner = ((volume.horizontal_m, f"{volume.name} R") if shaped
+             else (scenario.supervisor.safety_radius, "σa"))
     r_col = scenario.collision_radius
     host = np.asarray(result.host_position)
     bogeys = np.asarray(result.bogey_position)
@@ -232,7 +258,7 @@ def _draw_map(ax, result, closest, limits):
                 Line2D([], [], color=COLOR_EVASION, lw=2.6, label="host: EVASION")]
     if np.any(classes == 2):
         handles.append(Line2D([], [], color=COLOR_CRITICAL, lw=2.6,
-                              label="host: EVASION, critical (< σa)"))
+                              label=f"host: EVASION, {_critical_label(shaped)}"))
 
     shown = _thinned(len(bogeys))
     for l in range(bogeys.shape[1]):
@@ -256,7 +282,7 @@ def _draw_map(ax, result, closest, limits):
         largest = MAX_CIRCLE_FACTOR * max(limits[1] - limits[0], limits[3] - limits[2])
         beyond = []
         for radius, style, alpha, name in ((sigma_c, "--", 0.45, "σc"),
-                                           (sigma_a, "--", 0.6, "σa")):
+                                           (inner[0], "--", 0.6, inner[1])):
             if radius > largest:
                 beyond.append(f"{name} = {radius:g} m")
                 continue
@@ -287,7 +313,7 @@ def _draw_map(ax, result, closest, limits):
         handles += [Line2D([], [], ls=":", color="k", marker="*", ms=9,
                            label="at min. separation"),
                     Line2D([], [], ls="--", color=color, alpha=0.6,
-                           label="σc / σa around bogey"),
+                           label=f"σc / {inner[1]} around bogey"),
                     Patch(color=COLOR_COLLISION, alpha=0.25,
                           label=f"collision radius {r_col:g} m")]
         if beyond:
@@ -307,6 +333,7 @@ def _draw_map(ax, result, closest, limits):
 
 def _shade_modes(ax, result, label: bool = True):
     time = np.asarray(result.time)
+    critical_label = _critical_label(_volume_rules(result.scenario)[0])
     evasion = _intervals(np.asarray(result.mode) != 0, time)
     critical = _intervals(np.asarray(result.critical, dtype=bool), time)
     for i, (a, b) in enumerate(evasion):
@@ -314,16 +341,27 @@ def _shade_modes(ax, result, label: bool = True):
                    label="EVASION" if label and i == 0 else None, zorder=0)
     for i, (a, b) in enumerate(critical):
         ax.axvspan(a, b, color=COLOR_CRITICAL, alpha=0.22, lw=0,
-                   label="critical (< σa)" if label and i == 0 else None, zorder=0)
+                   label=critical_label if label and i == 0 else None, zorder=0)
+
+
+def _log_axis(ax, low, high):
+    """A log y axis from ``low`` to ``high`` with plain 1-2-5 tick labels."""
+    ax.set_yscale("log")
+    ax.set_ylim(low, high)
+    ax.yaxis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(ticker.NullFormatter())
 
 
 def _draw_distance(ax, result, closest):
     scenario = result.scenario
     time = np.asarray(result.time)
     separation = np.asarray(result.separation)
-    thresholds = ((scenario.supervisor.caution_radius, "σc caution", COLOR_EVASION, "--"),
+    thresholds = [(scenario.supervisor.caution_radius, "σc caution", COLOR_EVASION, "--"),
                   (scenario.supervisor.safety_radius, "σa safety", COLOR_CRITICAL, "--"),
-                  (scenario.collision_radius, "collision", COLOR_COLLISION, "-"))
+                  (scenario.collision_radius, "collision", COLOR_COLLISION, "-")]
+    if _volume_rules(scenario)[0]:
+        del thresholds[1]  # the volume rules have no sigma_a (panel (c) has the volume)
     _shade_modes(ax, result)
     values = []
     keep = _thinned(len(time))
@@ -368,15 +406,65 @@ def _draw_distance(ax, result, closest):
                 f"{name} {value:g} m ({where} the axis)", transform=ax.transAxes,
                 ha="right", va="top" if where == "above" else "bottom", fontsize=8.5,
                 color=color)
-    ax.set_yscale("log")
-    ax.set_ylim(low, high)
-    ax.yaxis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+    _log_axis(ax, low, high)
     ax.set_ylabel("distance [m] (log)")
     ax.tick_params(labelbottom=False)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def _volume_margins(result, volume):
+    """Per sample and bogey, ``max(rho / R, |dz| / H)`` to ``volume`` (S+1, B), and the
+    ``(start, end)`` times with some bogey inside it, in continuous time."""
+    from ..sim.separation import cylinder_intervals
+
+    time = np.asarray(result.time, dtype=float)
+    relative = np.asarray(result.bogey_position) - np.asarray(result.host_position)[:, None, :]
+    margins = np.maximum(np.hypot(relative[..., 0], relative[..., 1]) / volume.horizontal_m,
+                         np.abs(relative[..., 2]) / volume.vertical_m)
+    if relative.shape[0] < 2 or relative.shape[1] == 0:
+        return margins, []
+    lo, hi = cylinder_intervals(relative, volume.horizontal_m, volume.vertical_m)
+    inside = hi > lo
+    span = np.diff(time)[:, None]
+    starts = np.where(inside, time[:-1, None] + lo * span, np.inf).min(axis=1)
+    ends = np.where(inside, time[:-1, None] + hi * span, -np.inf).max(axis=1)
+    spans = []
+    for k in np.flatnonzero(inside.any(axis=1)):
+        if spans and starts[k] <= spans[-1][1] + 1e-9:
+            spans[-1][1] = max(spans[-1][1], ends[k])
+        else:
+            spans.append([float(starts[k]), float(ends[k])])
+    return margins, [tuple(pair) for pair in spans]
+
+
+def _draw_volume(ax, result):
+    """Panel (c): the protected-volume margin to each bogey (log axis, 1 = its boundary)."""
+    shaped, volume, grown = _volume_rules(result.scenario)
+    time = np.asarray(result.time)
+    margins, inside = _volume_margins(result, volume)
+    _shade_modes(ax, result, label=False)
+    for i, (a, b) in enumerate(inside):
+        ax.axvspan(a, b, color=COLOR_COLLISION, alpha=0.35, lw=0, zorder=1,
+                   label=f"inside {volume.name}" if i == 0 else None)
+    keep = _thinned(len(time))
+    for l in range(margins.shape[1]):
+        ax.plot(time[keep], margins[keep, l], color=_bogey_color(l), lw=1.8, zorder=3)
+    ax.axhline(1.0, color=COLOR_COLLISION, lw=1.3, zorder=2,
+               label=f"{volume.name}: {volume.horizontal_m:g} m / {volume.vertical_m:g} m")
+    levels = [1.0]
+    if shaped and grown.horizontal_m > volume.horizontal_m:
+        level = grown.horizontal_m / volume.horizontal_m
+        levels.append(level)
+        ax.axhline(level, color=COLOR_CRITICAL, ls="--", lw=1.1, zorder=2,
+                   label=f"planner's volume (×{level:.2f})")
+    data = margins[np.isfinite(margins) & (margins > 0)]
+    low = max(min(0.5, float(data.min()) * 0.8 if data.size else 0.5), 1e-2)
+    high = max(2.0 * max(levels), min(float(data.max()) * 1.25 if data.size else 0.0, 30.0))
+    _log_axis(ax, low, high)
+    ax.set_ylabel("margin (log)")
+    ax.tick_params(labelbottom=False)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
 
 
 def _draw_modes(ax, result):
@@ -447,6 +535,9 @@ def _title(result) -> tuple[str, str]:
         head = (f"{scenario.name}: min separation {m.min_separation_m:.1f} m "
                 f"at t = {m.time_of_min_separation_s:.1f} s, "
                 f"collision: {'YES' if m.collision else 'no'}")
+        volume = _volume_rules(scenario)[1]
+        _, inside = _volume_margins(result, volume)
+        head += f", {volume.name}: {'entered' if inside else 'clear'}"
     else:
         head = f"{scenario.name}: no bogeys"
     parts = [f"max deviation {m.max_deviation_m:.1f} m",
@@ -465,25 +556,29 @@ def plot_encounter(result, path=None) -> Figure:
     """The encounter figure of ``result``; written as PNG (dpi 130) to ``path`` if given."""
     with matplotlib.rc_context(STYLE):
         closest = _closest(result)
-        map_height, limits = _fit_aspect(
-            _map_limits(result, closest, result.scenario.supervisor.safety_radius),
-            width=MAP_WIDTH, min_height=3.2, max_height=7.0)
-        heights = [map_height, 3.2, 0.42, 1.8]
+        shaped, volume, _ = _volume_rules(result.scenario)
+        inner = volume.horizontal_m if shaped else result.scenario.supervisor.safety_radius
+        map_height, limits = _fit_aspect(_map_limits(result, closest, inner),
+                                         width=MAP_WIDTH, min_height=3.2, max_height=7.0)
+        heights = [map_height, 3.0, 1.7, 0.42, 1.8]
         # a bare Figure on an Agg canvas: no pyplot, no global backend switch, no display
-        fig = Figure(figsize=(FIG_WIDTH, sum(heights) + 2.4), layout="constrained")
+        fig = Figure(figsize=(FIG_WIDTH, sum(heights) + 2.8), layout="constrained")
         FigureCanvasAgg(fig)
-        grid = fig.add_gridspec(4, 1, height_ratios=heights)
+        grid = fig.add_gridspec(5, 1, height_ratios=heights)
         ax_map = fig.add_subplot(grid[0])
         ax_dist = fig.add_subplot(grid[1])
-        ax_mode = fig.add_subplot(grid[2], sharex=ax_dist)
-        ax_alt = fig.add_subplot(grid[3], sharex=ax_dist)
+        ax_volume = fig.add_subplot(grid[2], sharex=ax_dist)
+        ax_mode = fig.add_subplot(grid[3], sharex=ax_dist)
+        ax_alt = fig.add_subplot(grid[4], sharex=ax_dist)
         ax_map.set_label("map")
         ax_dist.set_label("distance")
+        ax_volume.set_label("volume")
         ax_mode.set_label("mode")
         ax_alt.set_label("altitude")
 
         _draw_map(ax_map, result, closest, limits)
         _draw_distance(ax_dist, result, closest)
+        _draw_volume(ax_volume, result)
         _draw_modes(ax_mode, result)
         _draw_altitude(ax_alt, result)
         time = np.asarray(result.time)
@@ -492,8 +587,10 @@ def plot_encounter(result, path=None) -> Figure:
         head, sub = _title(result)
         ax_map.set_title("(a) top-down view", loc="left")
         ax_dist.set_title("(b) distance to each bogey", loc="left")
-        ax_mode.set_title("(c) supervisor mode", loc="left", fontsize=10)
-        ax_alt.set_title("(d) altitude and route deviation", loc="left", fontsize=10)
+        ax_volume.set_title(f"(c) {volume.name} volume margin max(ρ/R, |Δz|/H): below 1 "
+                            "is inside", loc="left", fontsize=10)
+        ax_mode.set_title("(d) supervisor mode", loc="left", fontsize=10)
+        ax_alt.set_title("(e) altitude and route deviation", loc="left", fontsize=10)
         collision = bool(result.metrics.collision)
         fig.suptitle(head, fontsize=14.5, fontweight="bold",
                      color=COLOR_COLLISION if collision else "black")

@@ -88,6 +88,20 @@ MAX_NAME_CHARS = 200
 MAX_DESCRIPTION_CHARS = 10_000
 """Longest ``description``."""
 
+MAX_SEED = 2**63 - 1
+"""Largest seed of a run, an encounter or a campaign (numpy's generators take 64-bit
+seeds): the bound of ``Scenario.seed`` and of every seed the command line takes."""
+
+
+def check_seed(seed, field: str = "seed") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``seed`` is an integer from 0
+    to :data:`MAX_SEED`."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or \
+            not 0 <= seed <= MAX_SEED:
+        raise ConfigError(field, f"must be an integer from 0 to {MAX_SEED} (2**63 - 1), "
+                                 f"got {seed!r}")
+
+
 
 def _number(value):
     """A finite real number (int or float, numpy's too) but not a bool or a string."""
@@ -457,7 +471,7 @@ class Scenario(_Strict):
     duration_s: Annotated[float, _Number, Field(gt=0, le=MAX_DURATION_S,
                                                 allow_inf_nan=False)] = 30.0
     collision_radius: Length = 5.0  # m
-    seed: Integer(0, 2**63 - 1) = 0
+    seed: Integer(0, MAX_SEED) = 0
     avoidance: Flag = True  # False: fly the course without evading (strategy "none")
     strategy: Text(100) = "mpc"  # the avoidance strategy (evade.strategies), when avoidance
     profile: Literal["paper", "daa", "daa-local"] = "daa"  # the behaviour profile (evade.profiles)

@@ -114,6 +114,75 @@ def cylinder_intervals(relative, radius: float, half_height: float):
     return np.maximum(lo_h, lo_v), np.minimum(hi_h, hi_v)
 
 
+def _margin_on_segment(r0, d, tau, radius, half_height):
+    """``max(|r_xy(tau)| / R, |r_z(tau)| / H)`` on the segments ``r0 + tau d`` (..., 3)."""
+    point = r0 + tau[..., None] * d
+    return np.maximum(np.hypot(point[..., 0], point[..., 1]) / radius,
+                      np.abs(point[..., 2]) / half_height)
+
+
+def cylinder_margin_minimum(relative, radius: float, half_height: float):
+    """Least cylinder margin ``m = max(rho / R, |dz| / H)`` within every period.
+
+    ``relative`` (S+1, B, 3): intruder minus host at the samples [m]. ``m < 1`` is inside
+    the cylinder (radius ``R``, half-height ``H``; :meth:`ProtectedVolume.margin_of`).
+    On a period the motion is linear, so ``m`` is the maximum of two convex functions
+    of ``tau``; its minimum lies at an end, at the minimum of either part, or where the
+    two parts are equal (a quadratic in ``tau``). Returns ``(margin, tau)`` (S, B).
+    """
+    relative = np.asarray(relative, dtype=float)
+    r0 = relative[:-1]
+    d = relative[1:] - r0
+    candidates = [np.zeros(r0.shape[:-1]), np.ones(r0.shape[:-1])]
+    hh = d[..., 0] ** 2 + d[..., 1] ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # the horizontal part's minimum, the vertical part's zero
+        candidates.append(np.where(hh > 0.0, -(r0[..., 0] * d[..., 0] + r0[..., 1] * d[..., 1])
+                                   / hh, 0.0))
+        candidates.append(np.where(d[..., 2] != 0.0, -r0[..., 2] / d[..., 2], 0.0))
+        # H^2 |h0 + tau dh|^2 = R^2 (z0 + tau dz)^2:  a tau^2 + b tau + c = 0
+        h2, r2 = half_height * half_height, radius * radius
+        a = h2 * hh - r2 * d[..., 2] ** 2
+        b = 2.0 * (h2 * (r0[..., 0] * d[..., 0] + r0[..., 1] * d[..., 1])
+                   - r2 * r0[..., 2] * d[..., 2])
+        c = h2 * (r0[..., 0] ** 2 + r0[..., 1] ** 2) - r2 * r0[..., 2] ** 2
+        disc = b * b - 4.0 * a * c
+        root = np.sqrt(np.where(disc >= 0.0, disc, 0.0))
+        quadratic = (a != 0.0) & (disc >= 0.0)
+        safe_a = np.where(a != 0.0, a, 1.0)
+        candidates.append(np.where(quadratic, (-b - root) / (2.0 * safe_a),
+                                   np.where((a == 0.0) & (b != 0.0), -c / np.where(
+                                       b != 0.0, b, 1.0), 0.0)))
+        candidates.append(np.where(quadratic, (-b + root) / (2.0 * safe_a), 0.0))
+    taus = np.clip(np.stack(candidates), 0.0, 1.0)
+    values = np.stack([_margin_on_segment(r0, d, tau, radius, half_height) for tau in taus])
+    best = np.argmin(values, axis=0)
+    return (np.take_along_axis(values, best[None], axis=0)[0],
+            np.take_along_axis(taus, best[None], axis=0)[0])
+
+
+def volume_margin(time, host_position, intruder_position, radius: float,
+                  half_height: float) -> dict:
+    """The least cylinder margin of a run, in continuous time, and when and with whom.
+
+    ``time`` (S+1,) [s], ``host_position`` (S+1, 3) and ``intruder_position`` (S+1, B, 3)
+    [m]. Returns ``min_margin`` (< 1: the cylinder was entered; inf without intruders),
+    ``time_s`` (NaN without intruders) and ``bogey`` (-1 without intruders).
+    """
+    time = np.asarray(time, dtype=float)
+    intruders = np.asarray(intruder_position, dtype=float)
+    if intruders.ndim != 3 or intruders.shape[1] == 0 or len(time) == 0:
+        return {"min_margin": math.inf, "time_s": math.nan, "bogey": -1}
+    relative = intruders - np.asarray(host_position, dtype=float)[:, None, :]
+    if len(time) == 1:
+        relative = np.concatenate([relative, relative])
+        time = np.concatenate([time, time])
+    margin, tau = cylinder_margin_minimum(relative, radius, half_height)
+    k, b = np.unravel_index(np.argmin(margin), margin.shape)
+    return {"min_margin": float(margin[k, b]),
+            "time_s": float(time[k] + tau[k, b] * (time[k + 1] - time[k])), "bogey": int(b)}
+
+
 def continuous_separation(time, host_position, intruder_position) -> dict:
     """Minimum 3-D, horizontal and vertical separation over a run, in continuous time.
 
