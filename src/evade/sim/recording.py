@@ -48,7 +48,9 @@ SERIES: tuple[Series, ...] = (
     Series("command", ("H", "S", "m"), np.float64, "input", "input sent to the plant (eq. 7)"),
     Series("planned_input", ("H", "S", "m"), np.float64, "input", "u* tracked this period"),
     Series("mode", ("H", "S"), np.int8, "1", "supervisor mode (0 NORMAL, 1 EVASION)"),
-    Series("critical", ("H", "S"), np.bool_, "1", "predicted separation below sigma_a"),
+    Series("critical", ("H", "S"), np.bool_, "1",
+           "the critical flag: the plan enters the protected volume (daa), or the predicted "
+           "separation is below sigma_a (paper)"),
     Series("alert", ("H", "S"), np.int8, "1",
            "strategy alert level (0 none, 1 advisory, 2 resolving, 3 recovering)"),
     Series("tie_break", ("H", "S"), np.bool_, "1", "the right-of-way rule acted"),
