@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 import numpy as np
@@ -121,13 +122,24 @@ def _closest(result):
     return int(k), int(bogey)
 
 
-def _volume_rules(scenario):
-    """``(shaped, volume, grown)``: whether the planner works to the protected volume (the
-    daa profile), the scenario's volume and the one the planner keeps clear."""
+class _VolumeView(NamedTuple):
+    """The protected volume as the figure shows it, computed once per figure."""
+
+    shaped: bool  # the planner works to the volume (the daa profile's rules)
+    volume: object  # the scenario's ProtectedVolume
+    grown: object  # the volume the planner keeps clear
+    margins: np.ndarray  # (S+1, B) max(rho / R, |dz| / H) at the samples
+    inside: list  # (start, end) [s] with some bogey inside, in continuous time
+
+
+def _volume_view(result) -> _VolumeView:
+    """:class:`_VolumeView` of ``result`` (the profile's rules, :func:`_volume_margins`)."""
     from ..profiles import resolve
 
-    values = resolve(scenario)
-    return bool(values["volume_shaped"]), values["volume"], values["grown"]
+    values = resolve(result.scenario)
+    margins, inside = _volume_margins(result, values["volume"])
+    return _VolumeView(bool(values["volume_shaped"]), values["volume"], values["grown"],
+                       margins, inside)
 
 
 def _critical_label(shaped: bool) -> str:
@@ -214,9 +226,9 @@ def _label_point(centre, radius, limits):
     return centre + radius * np.array([math.cos(-0.8), math.sin(-0.8)])
 
 
-def _draw_map(ax, result, closest, limits):
+def _draw_map(ax, result, closest, limits, view):
     scenario = result.scenario
-    shaped, volume, _ = _volume_rules(scenario)
+    shaped, volume = view.shaped, view.volume
     sigma_c = scenario.supervisor.caution_radius
     # the inner circle: sigma_a with the paper's distance rules, the volume's radius else
     inner = ((volume.horizontal_m, f"{volume.name} R") if shaped
@@ -331,9 +343,10 @@ def _draw_map(ax, result, closest, limits):
               borderaxespad=0.0)
 
 
-def _shade_modes(ax, result, label: bool = True):
+def _shade_modes(ax, result, critical_label: str | None = None):
+    """EVASION and critical intervals shaded; labelled when ``critical_label`` is given."""
     time = np.asarray(result.time)
-    critical_label = _critical_label(_volume_rules(result.scenario)[0])
+    label = critical_label is not None
     evasion = _intervals(np.asarray(result.mode) != 0, time)
     critical = _intervals(np.asarray(result.critical, dtype=bool), time)
     for i, (a, b) in enumerate(evasion):
@@ -353,16 +366,16 @@ def _log_axis(ax, low, high):
     ax.yaxis.set_minor_formatter(ticker.NullFormatter())
 
 
-def _draw_distance(ax, result, closest):
+def _draw_distance(ax, result, closest, view):
     scenario = result.scenario
     time = np.asarray(result.time)
     separation = np.asarray(result.separation)
     thresholds = [(scenario.supervisor.caution_radius, "σc caution", COLOR_EVASION, "--"),
                   (scenario.supervisor.safety_radius, "σa safety", COLOR_CRITICAL, "--"),
                   (scenario.collision_radius, "collision", COLOR_COLLISION, "-")]
-    if _volume_rules(scenario)[0]:
+    if view.shaped:
         del thresholds[1]  # the volume rules have no sigma_a (panel (c) has the volume)
-    _shade_modes(ax, result)
+    _shade_modes(ax, result, _critical_label(view.shaped))
     values = []
     keep = _thinned(len(time))
     for l in range(separation.shape[1]):
@@ -438,12 +451,11 @@ def _volume_margins(result, volume):
     return margins, [tuple(pair) for pair in spans]
 
 
-def _draw_volume(ax, result):
+def _draw_volume(ax, result, view):
     """Panel (c): the protected-volume margin to each bogey (log axis, 1 = its boundary)."""
-    shaped, volume, grown = _volume_rules(result.scenario)
+    shaped, volume, grown, margins, inside = view
     time = np.asarray(result.time)
-    margins, inside = _volume_margins(result, volume)
-    _shade_modes(ax, result, label=False)
+    _shade_modes(ax, result)
     for i, (a, b) in enumerate(inside):
         ax.axvspan(a, b, color=COLOR_COLLISION, alpha=0.35, lw=0, zorder=1,
                    label=f"inside {volume.name}" if i == 0 else None)
@@ -501,7 +513,7 @@ def _draw_altitude(ax, result):
     time = np.asarray(result.time)
     host = np.asarray(result.host_position)
     bogeys = np.asarray(result.bogey_position)
-    _shade_modes(ax, result, label=False)
+    _shade_modes(ax, result)
     ax.plot(time, host[:, 2], color=COLOR_NORMAL, lw=1.8, label="host altitude")
     for l in range(bogeys.shape[1]):
         ax.plot(time, bogeys[:, l, 2], "--", color=_bogey_color(l), lw=1.3,
@@ -528,16 +540,14 @@ def _draw_altitude(ax, result):
               borderaxespad=0.0, fontsize=8)
 
 
-def _title(result) -> tuple[str, str]:
+def _title(result, view) -> tuple[str, str]:
     scenario = result.scenario
     m = result.metrics
     if math.isfinite(m.min_separation_m):
         head = (f"{scenario.name}: min separation {m.min_separation_m:.1f} m "
                 f"at t = {m.time_of_min_separation_s:.1f} s, "
                 f"collision: {'YES' if m.collision else 'no'}")
-        volume = _volume_rules(scenario)[1]
-        _, inside = _volume_margins(result, volume)
-        head += f", {volume.name}: {'entered' if inside else 'clear'}"
+        head += f", {view.volume.name}: {'entered' if view.inside else 'clear'}"
     else:
         head = f"{scenario.name}: no bogeys"
     parts = [f"max deviation {m.max_deviation_m:.1f} m",
@@ -556,8 +566,9 @@ def plot_encounter(result, path=None) -> Figure:
     """The encounter figure of ``result``; written as PNG (dpi 130) to ``path`` if given."""
     with matplotlib.rc_context(STYLE):
         closest = _closest(result)
-        shaped, volume, _ = _volume_rules(result.scenario)
-        inner = volume.horizontal_m if shaped else result.scenario.supervisor.safety_radius
+        view = _volume_view(result)
+        inner = (view.volume.horizontal_m if view.shaped
+                 else result.scenario.supervisor.safety_radius)
         map_height, limits = _fit_aspect(_map_limits(result, closest, inner),
                                          width=MAP_WIDTH, min_height=3.2, max_height=7.0)
         heights = [map_height, 3.0, 1.7, 0.42, 1.8]
@@ -576,18 +587,18 @@ def plot_encounter(result, path=None) -> Figure:
         ax_mode.set_label("mode")
         ax_alt.set_label("altitude")
 
-        _draw_map(ax_map, result, closest, limits)
-        _draw_distance(ax_dist, result, closest)
-        _draw_volume(ax_volume, result)
+        _draw_map(ax_map, result, closest, limits, view)
+        _draw_distance(ax_dist, result, closest, view)
+        _draw_volume(ax_volume, result, view)
         _draw_modes(ax_mode, result)
         _draw_altitude(ax_alt, result)
         time = np.asarray(result.time)
         ax_dist.set_xlim(float(time[0]), float(time[-1]) if time[-1] > time[0] else 1.0)
 
-        head, sub = _title(result)
+        head, sub = _title(result, view)
         ax_map.set_title("(a) top-down view", loc="left")
         ax_dist.set_title("(b) distance to each bogey", loc="left")
-        ax_volume.set_title(f"(c) {volume.name} volume margin max(ρ/R, |Δz|/H): below 1 "
+        ax_volume.set_title(f"(c) {view.volume.name} volume margin max(ρ/R, |Δz|/H): below 1 "
                             "is inside", loc="left", fontsize=10)
         ax_mode.set_title("(d) supervisor mode", loc="left", fontsize=10)
         ax_alt.set_title("(e) altitude and route deviation", loc="left", fontsize=10)
