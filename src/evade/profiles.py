@@ -56,6 +56,12 @@ profile decides and the scenario leaves unset takes the profile's value.
       shifted plan and full-authority escapes (8 horizontal directions or none,
       each with full climb, level or full descent), since eq. (4) is not convex and
       a local solver keeps the side and sense its previous plan leaned into;
+    * once a climbing or descending seed has won, the seeds keep that vertical sense
+      until the plan leaves the volume (``keep_escape_sense``), as TCAS II keeps an
+      advisory's sense: a young track's prediction moves from one period to the next,
+      and a sense chosen afresh each period made the host climb and descend in turn.
+      An intruder tracked after the sense was chosen frees the choice for the rest of
+      the episode, since the sense was not chosen against it (docs/campaigns.md);
     * course following measures the plan against a reference that starts where the
       plan starts (``reference_from = "plan"``, NORMAL mode only): each plan starts
       from the previous plan's prediction, and a reference re-anchored at the
@@ -115,6 +121,8 @@ class Profile:
     reference_from: str = "position"
     # weight of the collision sphere added to the volume-shaped penalty (cost.py)
     sphere_weight: float = 0.0
+    # the escape seeds keep the vertical sense they chose through a critical episode
+    keep_escape_sense: bool = False
 
 
 PROFILES: dict[str, Profile] = {
@@ -133,7 +141,8 @@ PROFILES: dict[str, Profile] = {
         alert_time_s=8.0, vertical_tie=True, settle_detections=8, settle_velocity_std=1.5,
         tie_release_m=4.0, tie_climb=3.0, tie_vertical_offset=2.0,
         evasion_position=(0.05, 0.05, 0.05), critical_gain_factor=8.0, escape_directions=8,
-        track_vertical_velocity_std=1.0, reference_from="plan", sphere_weight=0.1),
+        track_vertical_velocity_std=1.0, reference_from="plan", sphere_weight=0.1,
+        keep_escape_sense=True),
 }
 PROFILES["daa-local"] = Profile(**{
     **PROFILES["daa"].__dict__, "name": "daa-local", "escape_directions": 0,
@@ -166,6 +175,7 @@ def resolve(scenario) -> dict:
                         ("inflation", planner.inflation),
                         ("sphere_weight", planner.sphere_weight),
                         ("escape_directions", planner.escape_directions),
+                        ("keep_escape_sense", planner.keep_escape_sense),
                         ("reference_from", planner.reference_from),
                         ("track_vertical_velocity_std",
                          scenario.sensor.track_vertical_velocity_std),

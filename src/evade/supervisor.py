@@ -80,13 +80,14 @@ class SupervisorParams(NamedTuple):
     settle_velocity_std: float  # m/s
     tie_release: float  # m, release a latch whose intruder clears the course by this
     escape_directions: float  # horizontal directions of the escape seeds (0: no seeding)
+    keep_escape_sense: float  # 1.0: the seeds keep their vertical sense through the episode
 
 
 PAPER_RULES = dict(volume_radius=0.0, volume_height=0.0, inflation=0.0, alert_time=0.0,
                    critical_release=0.2, vertical_tie=0.0, vertical_tolerance=1.0,
                    tie_vertical_offset=0.0, tie_climb=0.0, climb_input=-1.0,
                    altitude_floor=3.0, settle_detections=0.0, settle_velocity_std=0.0,
-                   tie_release=0.0, escape_directions=0.0)
+                   tie_release=0.0, escape_directions=0.0, keep_escape_sense=0.0)
 """The volume fields off: the paper's supervisor (distance thresholds, lateral tie)."""
 
 

@@ -42,12 +42,19 @@ def _problem(altitude=40.0, speed=3.0, bogey_dz=0.0, bogey_lateral=0.0, bogey_sp
     return x0, u_ref.copy(), x_ref, u_ref, obstacles, np.ones(1, dtype=bool)
 
 
-def _seed(x0, U, x_ref, u_ref, obstacles, valid, params=PARAMS, model=MODEL.params,
-          sense=0.0, keep_right=False):
+def _seed_and_sense(x0, U, x_ref, u_ref, obstacles, valid, params=PARAMS,
+                    model=MODEL.params, sense=0.0, keep_right=False):
+    """seed_escape's (replaced, vertical sense of the winning seed)."""
     n, m = x0.shape[0], U.shape[1]
     scratch = (np.zeros((N, m)), np.zeros((N + 1, n)), np.zeros((N, m)), np.zeros((N + 1, n)))
     return seed_escape(params, model, COST, x0, U, x_ref, u_ref, obstacles, valid, (0, 1, 2),
                        (3, 4, 5), (0, 1), sense, keep_right, *scratch)
+
+
+def _seed(*args, **kwargs):
+    """True when a seed replaced the warm start."""
+    replaced, _ = _seed_and_sense(*args, **kwargs)
+    return replaced
 
 
 def _cost(x0, U, x_ref, u_ref, obstacles, valid):
@@ -87,12 +94,12 @@ def test_the_vertical_sense_is_the_one_that_needs_less_travel():
     # climb ~9 m: the seed descends even though climbing is faster (3 against 2 m/s)
     x0, U, x_ref, u_ref, obstacles, valid = _problem(bogey_dz=3.0)
     U[:, 2] = MODEL.params.max_climb  # a warm start that climbs towards the intruder
-    assert _seed(x0, U, x_ref, u_ref, obstacles, valid)
+    assert _seed_and_sense(x0, U, x_ref, u_ref, obstacles, valid) == (True, -1.0)
     assert np.all(U[:10, 2] == -MODEL.params.max_descent)
     # mirrored: 3 m above it, the seed climbs
     x0, U, x_ref, u_ref, obstacles, valid = _problem(bogey_dz=-3.0)
     U[:, 2] = -MODEL.params.max_descent
-    assert _seed(x0, U, x_ref, u_ref, obstacles, valid)
+    assert _seed_and_sense(x0, U, x_ref, u_ref, obstacles, valid) == (True, 1.0)
     assert np.all(U[:10, 2] == MODEL.params.max_climb)
 
 
@@ -102,7 +109,8 @@ def test_the_side_follows_the_geometry():
     flat = MODEL.params._replace(max_climb=0.0, max_descent=0.0)
     for lateral, sign in ((6.0, 1.0), (-6.0, -1.0)):
         x0, U, x_ref, u_ref, obstacles, valid = _problem(bogey_lateral=lateral)
-        assert _seed(x0, U, x_ref, u_ref, obstacles, valid, model=flat)
+        # a level escape: no vertical sense to keep
+        assert _seed_and_sense(x0, U, x_ref, u_ref, obstacles, valid, model=flat) == (True, 0.0)
         assert np.all(U[:, 2] == 0.0)
         assert np.mean(U[:10, 1]) * sign > 1.0  # +y is the host's left when flying east
 
@@ -128,7 +136,8 @@ def test_the_warm_start_is_kept_when_no_escape_is_cheaper():
     np.testing.assert_array_equal(U, warm)
     # no valid intruder: nothing to escape from
     x0, U, x_ref, u_ref, obstacles, _ = _problem()
-    assert not _seed(x0, U, x_ref, u_ref, obstacles, np.zeros(1, dtype=bool))
+    assert _seed_and_sense(x0, U, x_ref, u_ref, obstacles,
+                           np.zeros(1, dtype=bool)) == (False, 0.0)
     np.testing.assert_array_equal(U, warm)
 
 
@@ -139,6 +148,7 @@ def test_escape_seeds_are_on_in_daa_and_off_in_daa_local_and_paper():
     daa, local = PROFILES["daa"].__dict__, PROFILES["daa-local"].__dict__
     assert {k for k in daa if daa[k] != local[k]} == {"name", "description",
                                                       "escape_directions"}
+    assert PROFILES["daa"].keep_escape_sense and not PROFILES["paper"].keep_escape_sense
 
 
 @pytest.mark.parametrize("altitude, dz", [(10.0, 0.0), (30.0, -0.5)])

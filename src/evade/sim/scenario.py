@@ -374,6 +374,8 @@ class PlannerSpec(_Strict):
     sphere_weight: Annotated[float, _Number, Field(ge=0, le=100, allow_inf_nan=False)] | \
         None = None  # weight of the collision sphere added to the volume-shaped penalty
     escape_directions: Integer(0, 64) | None = None  # horizontal escape seeds (0: none)
+    # the seeds keep the vertical sense they chose through the critical episode
+    keep_escape_sense: bool | None = None
     # where the NORMAL course reference starts: the plan's start x0, or the measured position
     reference_from: Literal["plan", "position"] | None = None
 

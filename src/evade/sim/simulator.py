@@ -372,7 +372,8 @@ def _supervisor_params(scenario: Scenario, model, behaviour, costs):
                      settle_detections=float(behaviour["settle_detections"]),
                      settle_velocity_std=float(behaviour["settle_velocity_std"]),
                      tie_release=float(behaviour["tie_release_m"]),
-                     escape_directions=float(behaviour["escape_directions"]))
+                     escape_directions=float(behaviour["escape_directions"]),
+                     keep_escape_sense=1.0 if behaviour["keep_escape_sense"] else 0.0)
     return default_supervisor_params(
         caution_radius=sup.caution_radius, safety_radius=sup.safety_radius,
         release_margin=sup.release_margin, release_hold=sup.release_hold,

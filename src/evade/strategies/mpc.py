@@ -19,6 +19,15 @@ solver starts from the cheapest of them, so the planner commits to the escape (s
 and vertical sense) that its own cost prefers, not to whichever its previous plan
 happened to lean towards. A latched tie-break keeps its say: only its vertical sense,
 and no leftward direction while a lateral tie holds.
+
+A kept sense (``keep_escape_sense``, the daa profile): once a climbing or descending
+seed has won, the following critical periods' seeds keep to that vertical sense until
+the critical flag clears, as TCAS II keeps an advisory's sense. Chosen afresh each
+period on a young track's prediction, which moves from one period to the next, the
+sense flipped, and with the vertical-speed lag the host climbed and descended in turn.
+An intruder first tracked after the sense was chosen frees the choice for the rest of
+the episode: the sense was not chosen against it (a climb kept against one intruder
+flew into a second one above). The solver itself stays free.
 """
 
 from __future__ import annotations
@@ -80,6 +89,9 @@ class MpcMemory(NamedTuple):
     vertical: np.ndarray  # (I,) float, a vertical tie per intruder (+1 climb, -1 descend)
     standoff: np.ndarray  # (1,) bool, a stand-off declared
     ddp: object  # DDPWorkspace (horizon N with the ddp solver, 1 otherwise)
+    kept_sense: np.ndarray  # (1,) float, the seeds' kept vertical sense (+1, -1; 0: none)
+    sense_free: np.ndarray  # (1,) bool, an intruder tracked since: no sense kept
+    sense_tracks: np.ndarray  # (I,) bool, the intruders tracked when it was chosen
 
 
 @kernel
@@ -115,28 +127,57 @@ def _latched_sense(vertical):
 
 
 @kernel
+def episode_sense(memory, critical, valid):
+    """The vertical sense the escape seeds keep this period (+1 climb, -1 descend, 0 a
+    free choice; module doc): the one chosen earlier in this critical episode, unless an
+    intruder not tracked then (``valid`` (I,) bool) is tracked now, which frees the choice
+    for the rest of the episode. Outside a critical episode it is forgotten."""
+    if not critical:
+        memory.kept_sense[0] = 0.0
+        memory.sense_free[0] = False
+        return 0.0
+    if memory.kept_sense[0] != 0.0 and not memory.sense_free[0]:
+        for l in range(valid.shape[0]):
+            if valid[l] and not memory.sense_tracks[l]:
+                memory.sense_free[0] = True
+    return 0.0 if memory.sense_free[0] else memory.kept_sense[0]
+
+
+@kernel
+def remember_sense(memory, chosen, valid):
+    """Keep ``chosen``, the winning seed's vertical sense (0: level, nothing to keep),
+    with the intruders tracked now, when this episode keeps none yet."""
+    if chosen != 0.0 and memory.kept_sense[0] == 0.0 and not memory.sense_free[0]:
+        memory.kept_sense[0] = chosen
+        memory.sense_tracks[:] = valid
+
+
+@kernel
 def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, position_index,
                 velocity_index, accel_inputs, sense, keep_right, U_try, X_try, U_keep,
                 X_base):
-    """Start the solve from the cheapest escape seed (module doc); return True when a
-    seed replaced the warm start ``U`` (N, m). ``U_try``, ``X_try``, ``U_keep`` and
-    ``X_base`` (the warm start's states) are scratch of the solver's shapes (the
-    solver's trial and best-iterate arrays, free before the solve). The seeds keep to the
-    right-of-way rule of :mod:`evade.supervisor`: with a vertical tie latched (``sense``
-    +1 climb, -1 descend, 0 none) only that vertical sense is tried, and with a lateral
-    tie latched (``keep_right``) no direction with a leftward component."""
+    """Start the solve from the cheapest escape seed (module doc). Returns (replaced,
+    sense): True when a seed replaced the warm start ``U`` (N, m), and that seed's
+    vertical sense (+1 full climb, -1 full descent, 0 the warm start's own). ``U_try``,
+    ``X_try``, ``U_keep`` and ``X_base`` (the warm start's states) are scratch of the
+    solver's shapes (the solver's trial and best-iterate arrays, free before the solve).
+    The seeds keep to the right-of-way rule of :mod:`evade.supervisor` and to a kept
+    sense: with ``sense`` +1 (climb) or -1 (descend) only that vertical sense is tried
+    (0: any), and with a lateral tie latched (``keep_right``) no direction with a
+    leftward component."""
     directions = int(params.escape_directions)
     best = rollout_cost(model, cost, x0, U, x_ref, u_ref, obstacles, valid, X_base)
     if not np.isfinite(best):
-        return False
+        return False, 0.0
     hold = _last_closest_approach(X_base, position_index, obstacles, valid)
     if hold < 0:
-        return False
+        return False, 0.0
     hold = min(max(hold, 1), U.shape[0])
     ahead_x, ahead_y, _ = course_direction(x_ref, X_base, velocity_index)
     climb = int(params.climb_input)
     senses = 3 if climb >= 0 and model.max_climb > 0.0 else 1
     replaced = False
+    chosen = 0.0
     for option in range(senses):
         vertical = 0.0 if option == 0 else (1.0 if option == 1 else -1.0)
         if vertical != 0.0 and sense != 0.0 and vertical != sense:
@@ -167,9 +208,10 @@ def seed_escape(params, model, cost, x0, U, x_ref, u_ref, obstacles, valid, posi
                 best = value
                 copy_into(U_keep, U_try)
                 replaced = True
+                chosen = vertical
     if replaced:
         copy_into(U, U_keep)
-    return replaced
+    return replaced, chosen
 
 
 @kernel
@@ -197,13 +239,21 @@ def mpc_plan(params, guidance, vehicle, host, k, dt, x0, entered):
         cost = params.costs.critical if host.mode_state[1] == 1.0 else params.costs.evasion
     else:
         cost = params.costs.normal
-    if evading and host.mode_state[1] == 1.0 and params.supervisor.escape_directions > 0.0:
+    critical = evading and host.mode_state[1] == 1.0
+    kept = episode_sense(memory, critical, host.valid)
+    if critical and params.supervisor.escape_directions > 0.0:
         work = host.work
-        seed_escape(params.supervisor, vehicle.planning, cost, x0, host.U, host.x_ref,
-                    host.u_ref, host.obstacles, host.valid, vehicle.position_index,
-                    vehicle.velocity_index, vehicle.accel_inputs, _latched_sense(memory.vertical),
-                    bool(memory.tie_latched.any()), work.U_trial,
-                    work.X_trial, work.U_best, work.X_best)
+        keep = params.supervisor.keep_escape_sense != 0.0
+        sense = _latched_sense(memory.vertical)  # a latched vertical tie comes first
+        if sense == 0.0 and keep:
+            sense = kept
+        replaced, chosen = seed_escape(
+            params.supervisor, vehicle.planning, cost, x0, host.U, host.x_ref, host.u_ref,
+            host.obstacles, host.valid, vehicle.position_index, vehicle.velocity_index,
+            vehicle.accel_inputs, sense, bool(memory.tie_latched.any()), work.U_trial,
+            work.X_trial, work.U_best, work.X_best)
+        if replaced and keep:
+            remember_sense(memory, chosen, host.valid)
     if params.solver_kind == SOLVER_DDP:
         value, iterations, status, _, solve_time = solve_ddp(
             vehicle.planning, cost, params.solver, x0, host.x_ref, host.u_ref,
@@ -240,7 +290,9 @@ def _memory(setup: StrategySetup) -> MpcMemory:
     return MpcMemory(tie_latched=np.zeros(setup.n_intruders, dtype=np.bool_),
                      vertical=np.zeros(setup.n_intruders), standoff=np.zeros(1, dtype=np.bool_),
                      ddp=make_ddp_workspace(model.n_states, model.n_inputs, horizon,
-                                            input_scale(model)))
+                                            input_scale(model)),
+                     kept_sense=np.zeros(1), sense_free=np.zeros(1, dtype=np.bool_),
+                     sense_tracks=np.zeros(setup.n_intruders, dtype=np.bool_))
 
 
 register_strategy("mpc", MpcParams, plan=mpc_plan, build=_build, memory=_memory,
