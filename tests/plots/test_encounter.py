@@ -139,3 +139,28 @@ def test_package_does_not_import_plots():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_recorded_bogey_and_long_description(tmp_path):
+    """An encounter-model intruder flies a recorded track (no ``speed`` set): its legend
+    gives the median ground speed of the flown track, and the campaign's long description
+    (the sampled parameters) is wrapped so the layout does not collapse."""
+    import warnings
+
+    from evade.campaign.model_source import ModelSource
+    from evade.plots.encounter import DESCRIPTION_LINES, DESCRIPTION_WIDTH
+
+    scenario = ModelSource("paraglider", track_dir=tmp_path / "tracks").encounter(5)
+    assert scenario.bogeys[0].speed is None
+    assert len(scenario.description) > 2 * DESCRIPTION_WIDTH
+    flown = simulate(scenario.with_changes(duration_s=4.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "constrained_layout not applied" is a UserWarning
+        fig = plot_encounter(flown, tmp_path / "model.png")
+    track = np.asarray(flown.bogey_position)[:, 0, :2]
+    speed = np.median(np.linalg.norm(np.diff(track, axis=0), axis=1) / np.diff(flown.time))
+    assert f"bogey 0 (recorded, {speed:.1f} m/s)" in _legend_texts(_axes(fig, "map"))
+    subtitle = _axes(fig, "map").get_title(loc="right").split("\n")
+    assert len(subtitle) == DESCRIPTION_LINES + 1
+    assert all(len(line) <= DESCRIPTION_WIDTH for line in subtitle[:-1])
+    assert subtitle[-1].startswith("max deviation")

@@ -33,6 +33,7 @@ panel's top edge instead of stretching the axis, and tracks longer than
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import NamedTuple
 
@@ -64,6 +65,11 @@ THRESHOLD_DECADES = 1.0
 above 100 m); a higher one is named at the top of the panel."""
 MAX_TRACK_POINTS = 20_000
 """Samples drawn per track at most (longer runs are thinned evenly, the last kept)."""
+DESCRIPTION_WIDTH = 110
+DESCRIPTION_LINES = 2
+"""The scenario's description is wrapped to this many characters per line and this many
+lines above the map (a campaign encounter's lists its sampled parameters; drawn whole,
+it is wider than the figure and collapses the layout)."""
 
 STYLE = {
     "font.size": 10.5,
@@ -226,6 +232,22 @@ def _label_point(centre, radius, limits):
     return centre + radius * np.array([math.cos(-0.8), math.sin(-0.8)])
 
 
+def _bogey_label(index, spec, track, time):
+    """Legend text of bogey ``index``: its speed [m/s] and incident angle [deg] as set,
+    or, for a recorded motion (no ``speed`` set), its median horizontal ground speed
+    along the flown ``track`` (positions [m] at ``time`` [s])."""
+    label = f"bogey {index}"
+    if spec is None:
+        return label
+    if spec.speed is not None:
+        return label + f" ({spec.speed:g} m/s, {spec.incident_angle_deg:g}°)"
+    steps = np.diff(time[: len(track)])
+    if len(steps) == 0 or not np.all(steps > 0):
+        return label + " (recorded)"
+    ground_speed = np.linalg.norm(np.diff(track[: len(steps) + 1, :2], axis=0), axis=1) / steps
+    return label + f" (recorded, {np.median(ground_speed):.1f} m/s)"
+
+
 def _draw_map(ax, result, closest, limits, view):
     scenario = result.scenario
     shaped, volume = view.shaped, view.volume
@@ -281,8 +303,7 @@ def _draw_map(ax, result, closest, limits, view):
                 ms=6.5, zorder=5)
         _direction_arrow(ax, bogeys[:, l], color, start=min(len(bogeys) // 20, 10))
         spec = scenario.bogeys[l] if l < len(scenario.bogeys) else None
-        label = f"bogey {l}" + (f" ({spec.speed:g} m/s, {spec.incident_angle_deg:g}°)"
-                                if spec is not None else "")
+        label = _bogey_label(l, spec, bogeys[:, l], np.asarray(result.time))
         handles.append(Line2D([], [], color=color, lw=1.6, label=label))
     handles.append(Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", mew=1.5,
                           label="start (host ○, bogey □)"))
@@ -558,7 +579,9 @@ def _title(result, view) -> tuple[str, str]:
         parts.append(f"{m.realtime_factor:.0f}× real time")
     sub = "   ·   ".join(parts)
     if scenario.description:
-        sub = f"{scenario.description}\n{sub}"
+        lines = textwrap.wrap(scenario.description, DESCRIPTION_WIDTH,
+                              max_lines=DESCRIPTION_LINES, placeholder=" …")
+        sub = "\n".join([*lines, sub])
     return head, sub
 
 
