@@ -164,3 +164,18 @@ def test_recorded_bogey_and_long_description(tmp_path):
     assert len(subtitle) == DESCRIPTION_LINES + 1
     assert all(len(line) <= DESCRIPTION_WIDTH for line in subtitle[:-1])
     assert subtitle[-1].startswith("max deviation")
+
+
+def test_a_held_tie_break_is_one_marker_per_latch(result):
+    """The tie-break series is set in every period a tie is held: the strip marks where
+    each latch starts and draws a line while it holds, not a marker per period."""
+    from evade.plots.encounter import _intervals
+
+    held = np.asarray(result.tie_break, dtype=bool)
+    assert held.sum() > 1  # the head-on tie holds for several periods
+    latches = _intervals(held, np.asarray(result.time))
+    mode = _axes(plot_encounter(result), "mode")
+    markers = [line for line in mode.get_lines() if line.get_marker() == "v"]
+    assert len(markers) == len(latches) < held.sum()
+    assert sum(len(line.get_xdata()) for line in markers) == len(latches)
+    assert "tie-break (latched, held)" in _legend_texts(mode)

@@ -240,7 +240,7 @@ def _bogey_label(index, spec, track, time):
     if spec is None:
         return label
     if spec.speed is not None:
-        return label + f" ({spec.speed:g} m/s, {spec.incident_angle_deg:g}°)"
+        return label + f" ({spec.speed:.3g} m/s, {spec.incident_angle_deg:.3g}°)"
     steps = np.diff(time[: len(track)])
     if len(steps) == 0 or not np.all(steps > 0):
         return label + " (recorded)"
@@ -511,10 +511,12 @@ def _draw_modes(ax, result):
         spans.append((a, b, COLOR_CRITICAL, 0.95))
     for a, b, color, alpha in spans:
         ax.broken_barh([(a, b - a)], (0.0, 1.0), color=color, alpha=alpha, lw=0)
-    ties = np.nonzero(np.asarray(result.tie_break, dtype=bool))[0]
-    if len(ties):
-        ax.plot(time[ties], np.full(len(ties), 0.5), "v", color="k", ms=6,
-                label="tie-break (turn right)")
+    # a tie is reported in every period it is held: a marker where it latches and a
+    # line while it holds (a marker per period drew a solid bar)
+    ties = _intervals(np.asarray(result.tie_break, dtype=bool), time)
+    for a, b in ties:
+        ax.plot([a, b], [0.5, 0.5], "-", color="k", lw=1.2)
+        ax.plot([a], [0.5], "v", color="k", ms=6)
     ax.set_ylim(0, 1)
     ax.set_yticks([])
     ax.grid(False)
@@ -524,7 +526,8 @@ def _draw_modes(ax, result):
     if np.any(result.critical):
         handles.append(Patch(color=COLOR_CRITICAL, label="critical"))
     if len(ties):
-        handles.append(Line2D([], [], ls="", marker="v", color="k", label="tie-break"))
+        handles.append(Line2D([], [], ls="-", lw=1.2, marker="v", color="k",
+                              label="tie-break (latched, held)"))
     ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5),
               borderaxespad=0.0, ncol=2, fontsize=8)
     ax.tick_params(labelbottom=False)
