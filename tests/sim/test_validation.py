@@ -54,6 +54,10 @@ WAYPOINTS_OK = [[0.0, 0.0, 10.0], [0.1, 0.0, 10.0]]
 
 @pytest.mark.parametrize(("accepted", "rejected", "field"), [
     ({"duration_s": schema.MAX_DURATION_S}, {"duration_s": 3600.5}, "duration_s"),
+    # a run shorter than one control period flew nothing and crashed the figure
+    ({"duration_s": 0.04}, {"duration_s": 0.01}, "duration_s"),
+    ({"duration_s": 0.002, "planner": {"dt": 0.001}},
+     {"duration_s": 0.002, "planner": {"dt": 0.004}}, "duration_s"),
     ({"planner": {"dt": schema.MIN_DT}}, {"planner": {"dt": 0.99e-3}}, "planner.dt"),
     ({"planner": {"dt": schema.MAX_DT}}, {"planner": {"dt": 1.01}}, "planner.dt"),
     ({"planner": {"horizon": schema.MAX_HORIZON}}, {"planner": {"horizon": 2001}},

@@ -531,6 +531,9 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _bounded(self):
         steps = self.duration_s / self.planner.dt
+        if steps < 1 - 1e-9:  # the loop flies round(steps) periods: none would be flown
+            raise ValueError(f"duration_s: {self.duration_s:g} s is shorter than one control "
+                             f"period (planner.dt = {self.planner.dt:g} s)")
         if steps > MAX_STEPS * (1 + 1e-9):
             raise ValueError(f"duration_s: {self.duration_s:g} s at planner.dt = "
                              f"{self.planner.dt:g} s is {steps:.0f} control periods, more "
