@@ -151,3 +151,45 @@ def test_by_sensor_profile_splits_a_mixed_campaign_and_only_then():
         assert split[name]["deviation_median_m"] == alone["deviation_median_m"]
         assert split[name]["rejoin_rate"] == alone["rejoin_rate"]
         assert "by_sensor_profile" not in alone  # one sensor: nothing to split
+
+
+def _judged(frame, *, achieved_m, oracle_m, achieved_margin, oracle_margin):
+    frame = frame.copy()
+    frame["oracle_escapes_collision"] = True
+    frame["oracle_escapes_volume"] = True
+    frame["min_separation_m_on"] = achieved_m
+    frame["oracle_min_separation_m"] = oracle_m
+    frame["nmac_margin_on"] = achieved_margin
+    frame["oracle_volume_margin"] = oracle_margin
+    return frame
+
+
+def test_volume_efficiency_credits_a_vertical_escape_that_the_separation_form_does_not():
+    # every flight keeps the sNMAC cylinder clear by climbing 9.4 m over an intruder
+    # passing 2.5 m to the side (margin 9.4 / 4.572 = 2.06); the oracle clears it by far
+    frame = _judged(_table(0, 0, 10, 10), achieved_m=9.76, oracle_m=67.7,
+                    achieved_margin=2.06, oracle_margin=4.0)
+    agg = aggregate(frame)
+    assert agg["efficiency_median"] == pytest.approx(9.76 / 15.24)  # below 1 though clear
+    assert agg["volume_efficiency_median"] == 1.0
+    assert agg["volume_efficiency_p10"] == 1.0
+
+
+def test_volume_efficiency_equals_the_separation_form_at_co_altitude():
+    # intruders at the host's height: margin = rho / R, so both forms agree
+    rng = np.random.default_rng(3)
+    achieved = rng.uniform(2.0, 20.0, 20)
+    oracle = achieved + rng.uniform(0.0, 10.0, 20)
+    frame = _judged(_table(5, 0, 5, 10), achieved_m=achieved, oracle_m=oracle,
+                    achieved_margin=achieved / 15.24, oracle_margin=oracle / 15.24)
+    agg = aggregate(frame)
+    assert agg["volume_efficiency_median"] == pytest.approx(agg["efficiency_median"])
+    assert agg["volume_efficiency_p10"] == pytest.approx(agg["efficiency_p10"])
+    assert agg["volume_efficiency_median"] < 1.0
+
+
+def test_volume_efficiency_is_none_for_results_without_the_margin_column():
+    frame = _judged(_table(0, 0, 10, 10), achieved_m=9.76, oracle_m=67.7,
+                    achieved_margin=2.06, oracle_margin=4.0).drop(columns="nmac_margin_on")
+    agg = aggregate(frame)
+    assert agg["efficiency_median"] is not None and agg["volume_efficiency_median"] is None

@@ -185,3 +185,34 @@ def test_the_oracle_reacts_with_the_loops_own_latency():
     assert own == oracle_metrics(unequipped, "snmac", reaction_delay_s=0.0)  # laser: no latency
     slower = oracle_metrics(unequipped, "snmac", reaction_delay_s=1.0)
     assert slower["oracle_min_separation_m"] < own["oracle_min_separation_m"]
+
+
+def test_volume_efficiency_by_hand():
+    from evade.campaign.daa_metrics import volume_efficiency
+
+    assert volume_efficiency(2.07, 5.0) == 1.0  # clear of the volume: as good as needed
+    assert volume_efficiency(0.8, 1.05) == pytest.approx(0.8)  # the oracle is capped at the rim
+    assert volume_efficiency(0.6, 0.75) == pytest.approx(0.8)  # neither clears: a ratio
+    assert np.isnan(volume_efficiency(0.5, 0.0))  # the oracle cannot separate at all
+    # the oracle is a lower bound: a flight that beats it scores above 1, as in the separation form
+    np.testing.assert_allclose(volume_efficiency([0.5, 3.0], [1.0, 0.5]), [0.5, 2.0])
+
+
+def test_a_vertical_escape_clear_of_the_volume_has_volume_efficiency_one():
+    from evade.campaign.daa_metrics import oracle_verdict, volume_report
+    from evade.sim import simulate
+    from evade.sim.library import builtin_scenario
+
+    # the head-on with the 100 m vision sensor: the daa planner climbs over the intruder
+    scenario = builtin_scenario("head-on").with_changes(
+        **{"sensor.profile": "vision", "planner.time_budget_ms": 0.0})
+    equipped = simulate(scenario)
+    unequipped = simulate(scenario.with_changes(avoidance=False))
+    verdict = oracle_verdict(equipped, unequipped, "snmac")
+    report = volume_report(equipped, "snmac")
+    assert verdict["verdict"] == "clear" and not report["entered"]
+    assert verdict["achieved_volume_margin"] == report["min_margin"] > 1.0
+    assert verdict["achieved_min_separation_m"] < SNMAC.horizontal_m  # passed inside R, above
+    assert verdict["efficiency"] < 0.9  # the separation form under-credits it
+    assert verdict["volume_efficiency"] == 1.0
+    assert encounter_metrics(equipped)["nmac_margin"] == report["min_margin"]

@@ -46,7 +46,7 @@ import math
 
 import numpy as np
 
-from .daa_metrics import THRESHOLDS
+from .daa_metrics import THRESHOLDS, volume_efficiency
 
 N_BOOTSTRAP = 2000
 BOOTSTRAP_SEED = 0
@@ -242,7 +242,7 @@ MOTION_SUMMARY_KEYS = (
 SENSOR_SUMMARY_KEYS = MOTION_SUMMARY_KEYS + (
     "collision_rate", "induced_collisions", "avoidable_collisions", "unavoidable_collisions",
     "avoidable_volume_losses", "unavoidable_volume_losses", "efficiency_median",
-    "deviation_median_m", "rejoin_rate")
+    "volume_efficiency_median", "deviation_median_m", "rejoin_rate")
 """The aggregates given per sensor profile (``by_sensor_profile``)."""
 
 
@@ -293,13 +293,17 @@ def _oracle_classification(frame, on_: str, off_: str) -> dict:
     otherwise; *induced* when the unequipped flight kept clear of it.
     ``efficiency`` per encounter = min(achieved, R) / min(oracle, R) with the
     minimum 3-D separations and R the volume's radius (1 = as good as physics
-    allows, capped where both clear the radius).
+    allows, capped where both clear the radius); ``volume_efficiency`` the same in
+    cylinder margins (:func:`evade.campaign.daa_metrics.volume_efficiency`: 1 for every
+    flight that keeps the volume clear, vertically too), from the rows'
+    ``nmac_margin`` (None for results written before that column).
     """
     judged = frame["oracle_escapes_collision"].notna() if "oracle_escapes_collision" in \
         frame.columns else None
     out = {"oracle_judged": 0, "avoidable_collisions": None, "unavoidable_collisions": None,
            "avoidable_volume_losses": None, "unavoidable_volume_losses": None,
-           "induced_volume_losses": None, "efficiency_median": None, "efficiency_p10": None}
+           "induced_volume_losses": None, "efficiency_median": None, "efficiency_p10": None,
+           "volume_efficiency_median": None, "volume_efficiency_p10": None}
     col_on = _flag(frame, f"collision{on_}")
     nmac_on, nmac_off = _flag(frame, f"nmac{on_}"), _flag(frame, f"nmac{off_}")
     if nmac_on is not None and nmac_off is not None:
@@ -325,6 +329,14 @@ def _oracle_classification(frame, on_: str, off_: str) -> dict:
         if efficiency.size:
             out["efficiency_median"] = float(np.median(efficiency))
             out["efficiency_p10"] = float(np.percentile(efficiency, 10))
+    if "oracle_volume_margin" in frame.columns and f"nmac_margin{on_}" in frame.columns:
+        efficiency = volume_efficiency(
+            frame[f"nmac_margin{on_}"].to_numpy(dtype=float, na_value=np.nan),
+            frame["oracle_volume_margin"].to_numpy(dtype=float, na_value=np.nan))
+        efficiency = efficiency[judged & np.isfinite(efficiency)]
+        if efficiency.size:
+            out["volume_efficiency_median"] = float(np.median(efficiency))
+            out["volume_efficiency_p10"] = float(np.percentile(efficiency, 10))
     return out
 
 

@@ -157,7 +157,7 @@ def metric_types(nmac: Threshold | None = None, well_clear: Threshold | None = N
         "closest_bogey": "int", "min_horizontal_separation_m": "float",
         "time_of_min_horizontal_s": "float", "vertical_at_min_horizontal_m": "float",
         "min_vertical_separation_m": "float", "time_of_min_vertical_s": "float",
-        "horizontal_at_min_vertical_m": "float", "collision": "bool",
+        "horizontal_at_min_vertical_m": "float", "collision": "bool", "nmac_margin": "float",
     }
     for prefix in threshold_columns(nmac or THRESHOLDS[DEFAULT_NMAC],
                                     well_clear or THRESHOLDS[DEFAULT_WELL_CLEAR]):
@@ -189,7 +189,9 @@ def encounter_metrics(result, nmac="snmac", well_clear="f3442") -> dict:
     """Every per-encounter metric of one :class:`~evade.sim.simulator.SimulationResult`.
 
     :func:`separation_metrics` (with the ``nmac``, ``lowc`` and ``within_<name>``
-    cylinders of :func:`threshold_columns`), the fields :data:`RUN_METRIC_KEYS`
+    cylinders of :func:`threshold_columns`), ``nmac_margin`` (the least cylinder margin
+    ``max(rho / R, |dz| / H)`` against the ``nmac`` cylinder in continuous time: < 1
+    inside, inf without intruders), the fields :data:`RUN_METRIC_KEYS`
     of ``result.metrics``, ``flown_s`` (flown duration) and ``alerted``
     (at least one evasion-mode activation). Values are plain Python scalars.
     """
@@ -198,6 +200,9 @@ def encounter_metrics(result, nmac="snmac", well_clear="f3442") -> dict:
     out = separation_metrics(result.time, result.host_position, result.bogey_position,
                              result.scenario.collision_radius,
                              threshold_columns(nmac, well_clear))
+    # the least cylinder margin, so that efficiency can be judged in the volume's own terms
+    out["nmac_margin"] = volume_margin(result.time, result.host_position, result.bogey_position,
+                                       nmac.horizontal_m, nmac.vertical_m)["min_margin"]
     run = result.metrics
     for key in RUN_METRIC_KEYS:
         out[key] = getattr(run, key)
@@ -292,8 +297,11 @@ def oracle_verdict(equipped, unequipped, volume) -> dict:
     ``"clear"``, ``"avoidable volume loss"``, ``"unavoidable volume loss"``,
     ``"avoidable collision"``, ``"unavoidable collision"``, or ``"not judged"`` when the
     oracle does not apply: several hosts, no intruder ever in range, or a host that is not
-    a rotorcraft) and
-    ``efficiency`` = min(achieved, R) / min(oracle, R) with R the volume's radius.
+    a rotorcraft),
+    ``efficiency`` = min(achieved, R) / min(oracle, R) with R the volume's radius and the
+    3-D separations, ``achieved_volume_margin`` (the flight's least cylinder margin) and
+    ``volume_efficiency`` = min(achieved margin, 1) / min(oracle margin, 1)
+    (:func:`volume_efficiency`).
     """
     volume = protected_volume(volume)
     out = oracle_metrics(unequipped, volume)
@@ -301,8 +309,11 @@ def oracle_verdict(equipped, unequipped, volume) -> dict:
                                equipped.scenario.collision_radius, {"volume": volume})
     loss, collision = bool(flown["volume"]), bool(flown["collision"])  # continuous time
     achieved = float(flown["min_separation_m"])
+    margin = volume_margin(equipped.time, equipped.host_position, equipped.bogey_position,
+                           volume.horizontal_m, volume.vertical_m)["min_margin"]
     out.update(achieved_min_separation_m=achieved, collision=collision,
-               volume_loss=loss, verdict="not judged", efficiency=None)
+               volume_loss=loss, verdict="not judged", efficiency=None,
+               achieved_volume_margin=float(margin), volume_efficiency=None)
     if out["oracle_min_separation_m"] is None:
         return out
     if collision:
@@ -319,4 +330,23 @@ def oracle_verdict(equipped, unequipped, volume) -> dict:
     radius = volume.horizontal_m
     best = min(out["oracle_min_separation_m"], radius)
     out["efficiency"] = float(min(achieved, radius) / best) if best > 0 else None
+    ratio = volume_efficiency(margin, out["oracle_volume_margin"])
+    out["volume_efficiency"] = float(ratio) if np.isfinite(ratio) else None
     return out
+
+
+def volume_efficiency(achieved_margin, oracle_margin):
+    """Efficiency in the protected volume's own terms: min(achieved, 1) / min(oracle, 1)
+    of the least cylinder margins ``max(rho / R, |dz| / H)`` (1 is the rim).
+
+    The separation form, min(achieved, R) / min(oracle, R) of the 3-D distances, scores
+    an escape that keeps the intruder out of the cylinder vertically (9 m above, inside
+    the radius) below 1, and one that passes 16 m to the side, through nothing, at 1.
+    In margins every flight that keeps the volume clear scores 1, and a co-altitude
+    encounter scores as in the separation form. Arrays broadcast; NaN where the oracle's
+    margin is not positive or either is missing.
+    """
+    achieved = np.asarray(achieved_margin, dtype=float)
+    best = np.minimum(np.asarray(oracle_margin, dtype=float), 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(best > 0, np.minimum(achieved, 1.0) / best, np.nan)

@@ -166,12 +166,14 @@ def oracle_line(verdict: dict, volume) -> str:
     colour = {"clear": "green"}.get(verdict["verdict"],
                                     "yellow" if "unavoidable" in verdict["verdict"] else "red")
     escapes = "escapes" if verdict["oracle_escapes_volume"] else "cannot escape"
-    efficiency = verdict["efficiency"]
+    efficiency, in_margin = verdict["efficiency"], verdict.get("volume_efficiency")
     return (f"oracle: a perfectly informed escape from detection reaches "
-            f"{verdict['oracle_min_separation_m']:.2f} m ({escapes} the {volume} volume); "
-            f"flown {verdict['achieved_min_separation_m']:.2f} m -> [{colour}]"
-            f"{verdict['verdict']}[/]"
-            + ("" if efficiency is None else f", efficiency {efficiency:.2f}"))
+            f"{verdict['oracle_min_separation_m']:.2f} m ({escapes} the {volume} volume, "
+            f"margin {verdict['oracle_volume_margin']:.2f}); "
+            f"flown {verdict['achieved_min_separation_m']:.2f} m, margin "
+            f"{verdict['achieved_volume_margin']:.2f} -> [{colour}]{verdict['verdict']}[/]"
+            + ("" if efficiency is None else f", efficiency {efficiency:.2f}")
+            + ("" if in_margin is None else f" (in volume margin {in_margin:.2f})"))
 
 
 @app.command()
