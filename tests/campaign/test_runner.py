@@ -127,10 +127,26 @@ def test_existing_results_are_never_replaced_silently(campaign):
         run_campaign(SHORT, 6, SEED + 1, out_path=campaign.path, resume=True, workers=1,
                      progress=False)
     assert error.value.field == "resume"
+    assert f"was run with seed {SEED}, not seed {SEED + 1};" in str(error.value)
     with pytest.raises(ConfigError) as error:
         run_campaign(make_distribution(sensor="vision"), 6, SEED, out_path=campaign.path,
                      resume=True, workers=1, progress=False)
     assert error.value.field == "resume"
+    # named in a few words, not the whole stored distribution
+    assert "a distribution of its own" in str(error.value) and len(str(error.value)) < 300
+
+
+def test_a_resume_error_names_the_stored_setting_in_a_few_words():
+    from evade.campaign.distribution import DISTRIBUTIONS
+    from evade.campaign.runner import _described_setting
+
+    stored = json.loads(DISTRIBUTIONS["harsh"].model_dump_json())
+    assert _described_setting("distribution", stored) == "the 'harsh' distribution"
+    assert _described_setting("changes", None) == "no --set changes"
+    assert _described_setting("nmac", {"name": "snmac", "horizontal_m": 15.24,
+                                       "vertical_m": 4.572}) == "nmac 'snmac'"
+    assert _described_setting("profile", "paper") == "profile 'paper'"
+    assert "see encounters.campaign.json" in _described_setting("runs", [["x" * 200]])
 
 
 def test_resume_keeps_finished_encounters_and_retries_errors(campaign, tmp_path):

@@ -121,6 +121,8 @@ def test_sweep_rows_and_json(app, tmp_path):
     (["head-on", "--set", "run=1,2"], "error: --set run:"),
     (["head-on"], "--set"),
     (["no-such-scenario", "--set", "duration_s=1"], "scenario"),
+    (["head-on", "--set", "planner.horizon=10,20,10"],
+     "error: --set: planner.horizon: the value 10 is given twice"),
 ])
 def test_sweep_bad_input_is_one_line(app, tmp_path, args, field):
     result = runner.invoke(app, ["sweep", *args, "--out", str(tmp_path / "s"),

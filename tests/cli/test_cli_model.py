@@ -84,3 +84,12 @@ def test_compare_model_bad_input_is_one_line(tmp_path):
                                  "2", "--out", str(tmp_path / "y"), "--workers", "1",
                                  "--no-progress"])
     _one_line_error(result, "--model")
+
+
+def test_compare_scenario_refuses_a_distribution_it_would_ignore(tmp_path):
+    out = tmp_path / "z"
+    result = runner.invoke(app, ["compare", "--scenario", "head-on", "--distribution", "harsh",
+                                 "--n", "2", "--out", str(out), "--workers", "1",
+                                 "--no-progress"])
+    _one_line_error(result, "--distribution: cannot be combined with --scenario")
+    assert not out.exists()

@@ -97,8 +97,13 @@ def test_bad_files_one_line_exit_2(tmp_path, name, text, field):
 
 def test_bad_options_one_line(tmp_path):
     path = _crossing(tmp_path / "x.daa", 0.0)
+    # each error names the option the user typed
     _one_line_error(runner.invoke(app, ["replay", str(path), "--vehicle", "zeppelin"]),
-                    "vehicle")
+                    "error: --vehicle: unknown vehicle profile 'zeppelin'")
+    _one_line_error(runner.invoke(app, ["replay", str(path), "--sensor-range", "-5"]),
+                    "error: --sensor-range: must be a finite range > 0 m")
+    _one_line_error(runner.invoke(app, ["replay", str(path), "--sensor", "sonar"]),
+                    "error: --sensor:")
     _one_line_error(runner.invoke(app, ["replay", str(path), "--profile", "nope"]),
                     "--profile")
 

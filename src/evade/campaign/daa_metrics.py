@@ -343,7 +343,8 @@ def volume_efficiency(achieved_margin, oracle_margin):
     an escape that keeps the intruder out of the cylinder vertically (9 m above, inside
     the radius) below 1, and one that passes 16 m to the side, through nothing, at 1.
     In margins every flight that keeps the volume clear scores 1, and a co-altitude
-    encounter scores as in the separation form. Arrays broadcast; NaN where the oracle's
+    encounter scores as in the separation form. A flight that beats the oracle (a lower
+    bound) scores above 1, as in the separation form. Arrays broadcast; NaN where the oracle's
     margin is not positive or either is missing.
     """
     achieved = np.asarray(achieved_margin, dtype=float)

@@ -272,13 +272,33 @@ def _threshold_record(threshold: Threshold) -> dict:
             "vertical_m": threshold.vertical_m}
 
 
+def _described_setting(key: str, value) -> str:
+    """A short, readable form of one stored campaign setting for the resume error."""
+    if value is None:
+        return "no --set changes" if key == "changes" else f"no {key}"
+    if key == "distribution":
+        from .distribution import DISTRIBUTIONS
+
+        for name, distribution in DISTRIBUTIONS.items():
+            if json.loads(distribution.model_dump_json()) == value:
+                return f"the {name!r} distribution"
+        return "a distribution of its own (see encounters.campaign.json)"
+    if key in ("nmac", "well_clear") and isinstance(value, dict) and "name" in value:
+        return f"{key} {value['name']!r}"
+    if key == "scenario" and isinstance(value, dict):
+        return f"the scenario {value.get('name', '?')!r}"
+    text = f"{key} {value!r}"
+    return text if len(text) <= 120 else f"another {key} (see encounters.campaign.json)"
+
+
 def _check_resumable(metadata: dict, expected: dict, path: Path) -> None:
     for key in ("seed", "distribution", "scenario", "profile", "runs", "nmac", "well_clear",
                 "format", "changes"):
         if metadata.get(key) != expected.get(key):
-            raise ConfigError("resume", f"{path} was run with another {key} "
-                                        f"({metadata.get(key)!r}); use another --out or "
-                                        "--overwrite")
+            raise ConfigError("resume", f"{path} was run with "
+                                        f"{_described_setting(key, metadata.get(key))}, not "
+                                        f"{_described_setting(key, expected.get(key))}; use "
+                                        "another --out or --overwrite")
 
 
 def session_throughput(stats: ExecutionStats, suffixes=("_on", "_off")) -> dict:

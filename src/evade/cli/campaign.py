@@ -364,6 +364,11 @@ def sweep(
         key, values = parse_assignment(text)
         if key in grid:
             raise ConfigError("--set", f"{key} given twice")
+        seen = set()
+        for value in values:  # a repeated value would fly the same point twice
+            if repr(value) in seen:
+                raise ConfigError("--set", f"{key}: the value {value!r} is given twice")
+            seen.add(repr(value))
         grid[key] = values
     base_scenario = resolve_scenario(scenario)
     if profile is not None:

@@ -122,6 +122,11 @@ def compare(
     except ConfigError as error:
         raise ConfigError("--profile", error.reason) from None
     distribution = named_distribution(distribution_name)
+    # by name: typer may carry its own copy of click, with its own ParameterSource enum
+    if scenario is not None and getattr(ctx.get_parameter_source("distribution_name"),
+                                        "name", None) == "COMMANDLINE":
+        raise ConfigError("--distribution", "cannot be combined with --scenario (the "
+                                            "scenario is flown with N seeds)")
     source = None
     if model is not None:
         if scenario is not None:

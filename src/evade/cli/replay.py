@@ -125,16 +125,27 @@ def replay(
         raise CliError(f"--out: {folder} exists and is not a folder")
     console = Console(stderr=True)
     note_first_compile()
-    if source.is_dir():
-        report = _replay_directory(source, folder, options, seed=seed, workers=workers,
-                                   overwrite=overwrite, figures=figures, progress=progress,
-                                   console=console)
-    else:
-        report = _replay_file(source, folder, options, seed=seed, figures=figures,
-                              console=console)
+    try:
+        if source.is_dir():
+            report = _replay_directory(source, folder, options, seed=seed, workers=workers,
+                                       overwrite=overwrite, figures=figures,
+                                       progress=progress, console=console)
+        else:
+            report = _replay_file(source, folder, options, seed=seed, figures=figures,
+                                  console=console)
+    except ConfigError as error:
+        # the library names its arguments; the user typed the options
+        if error.field in OPTION_OF_ARGUMENT:
+            raise ConfigError(OPTION_OF_ARGUMENT[error.field], error.reason) from None
+        raise
     if as_json:
         sys.stdout.write(dumps(report) + "\n")
         sys.stdout.flush()
+
+
+OPTION_OF_ARGUMENT = {"sensor_range": "--sensor-range", "vehicle": "--vehicle",
+                      "sensor": "--sensor"}
+"""The command-line option of each :func:`evade.campaign.replay.prepare_replay` argument."""
 
 
 def _replay_file(path: Path, folder: Path, options: dict, *, seed: int, figures: bool,
