@@ -291,6 +291,8 @@ def test_toml_syntax_error_says_toml(tmp_path):
     (["run", "head-on", "--set", "bogeys.0.speed=2,5"], "one value per key in a run"),
     (["run", "head-on", "--set", "sensor.profile=radar"], "--set sensor.profile"),
     (["run", "head-on", "--set", "planner.horizon"], "--set: expected KEY="),
+    (["run", "head-on", "--encounter", "5"],
+     "--encounter: head-on is not a campaign's results (give its encounters.parquet"),
 ])
 def test_bad_arguments_are_one_line(tmp_path, monkeypatch, args, field):
     monkeypatch.chdir(tmp_path)

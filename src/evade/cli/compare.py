@@ -79,7 +79,8 @@ def compare(
         "--profile", help="Behaviour profile of the MPC (and the other strategies' shared "
                           "settings): daa, daa-local or paper.")] = "daa",
     distribution_name: Annotated[str, typer.Option(
-        "--distribution", help="Encounter distribution: default, harsh or manoeuvring.")
+        "--distribution",
+        help="Encounter distribution: default, harsh or manoeuvring (not with --scenario).")
     ] = "default",
     model: Annotated[str | None, typer.Option(
         "--model", help="Draw the intruders from an MIT Lincoln Laboratory encounter model "
