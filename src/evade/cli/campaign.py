@@ -28,6 +28,7 @@ from .common import (
     drop_other_summaries,
     dumps,
     fmt,
+    given_on_command_line,
     named_by_set,
     note_first_compile,
     reported,
@@ -299,9 +300,7 @@ def model_source_option(ctx, model: str, profile: str, sensor: str | None, out: 
     """
     from ..campaign.model_source import DEFAULT_HOST, ModelSource
 
-    # by name: typer may carry its own copy of click, with its own ParameterSource enum
-    given = getattr(ctx.get_parameter_source("distribution_name"), "name", None)
-    if given == "COMMANDLINE":
+    if given_on_command_line(ctx, "distribution_name"):
         raise ConfigError("--model", "cannot be combined with --distribution (the model is "
                                      "the distribution)")
     host = DEFAULT_HOST if sensor is None else DEFAULT_HOST.model_copy(

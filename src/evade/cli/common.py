@@ -173,6 +173,12 @@ def drop_other_summaries(out: Path, keep: str) -> None:
             (out / name).unlink(missing_ok=True)
 
 
+def given_on_command_line(ctx, parameter: str) -> bool:
+    """Whether the user typed the option behind ``parameter`` (not its default)."""
+    # by name: typer may carry its own copy of click, with its own ParameterSource enum
+    return getattr(ctx.get_parameter_source(parameter), "name", None) == "COMMANDLINE"
+
+
 def check_seed(seed: int, field: str = "--seed") -> None:
     """Raise a :class:`ConfigError` naming ``field`` unless 0 <= ``seed`` <=
     :data:`evade.sim.scenario.MAX_SEED` (the scenario schema's bound)."""

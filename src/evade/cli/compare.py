@@ -16,6 +16,7 @@ from .common import (
     drop_other_summaries,
     dumps,
     fmt,
+    given_on_command_line,
     note_first_compile,
     reported,
     resolve_scenario,
@@ -123,9 +124,7 @@ def compare(
     except ConfigError as error:
         raise ConfigError("--profile", error.reason) from None
     distribution = named_distribution(distribution_name)
-    # by name: typer may carry its own copy of click, with its own ParameterSource enum
-    if scenario is not None and getattr(ctx.get_parameter_source("distribution_name"),
-                                        "name", None) == "COMMANDLINE":
+    if scenario is not None and given_on_command_line(ctx, "distribution_name"):
         raise ConfigError("--distribution", "cannot be combined with --scenario (the "
                                             "scenario is flown with N seeds)")
     source = None

@@ -80,10 +80,10 @@ def run(
     """
     from ..sim import simulate
 
-    if encounter is not None and not Path(scenario).exists():
-        raise CliError(f"--encounter: {scenario} is not a campaign's results (give its "
-                       "encounters.parquet or its folder)", EXIT_BAD_INPUT)
     if encounter is not None:
+        if not Path(scenario).exists():
+            raise CliError(f"--encounter: {scenario} is not a campaign's results (give its "
+                           "encounters.parquet or its folder)", EXIT_BAD_INPUT)
         # a model campaign's row re-creates its intruder's track file if it was removed
         from ..campaign.model_source import scenario_for_model_encounter
 
