@@ -75,7 +75,7 @@ def test_campaign_json_files_and_figures(app, tmp_path):
     (["--n", "0"], "--n"),
     (["--workers", "0"], "--workers"),
     (["--resume", "--overwrite"], "--resume"),
-    (["--scheduler", " "], "scheduler"),
+    (["--scheduler", " "], "--scheduler"),
     (["--distribution", "harch"],
      "--distribution: unknown distribution 'harch' (did you mean harsh?) (known: "),
 ])
@@ -83,6 +83,20 @@ def test_campaign_bad_input_is_one_line(app, tmp_path, args, field):
     result = runner.invoke(app, ["campaign", "--out", str(tmp_path / "c"), "--no-progress",
                                  *args])
     _one_line_error(result, field)
+
+
+@pytest.mark.parametrize("command", [
+    ["campaign", "--n", "2"], ["compare", "--n", "2"], ["bench-campaign", "--n", "2"],
+    ["sweep", "head-on", "--set", "bogeys.0.speed=5,15"]])
+def test_a_bad_scheduler_is_named_as_the_option_before_any_flight(app, tmp_path, command):
+    out = tmp_path / "c"
+    args = [*command, "--scheduler", "garbage", "--no-progress"]
+    if command[0] != "bench-campaign":
+        args += ["--out", str(out)]
+    result = runner.invoke(app, args)
+    _one_line_error(result, "--scheduler")
+    assert result.stderr.startswith("error: --scheduler: not a Dask scheduler address")
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("names, reason", [

@@ -18,6 +18,7 @@ from .common import (
     CliError,
     check_encounter_count,
     check_seed,
+    check_workers,
     dumps,
     fmt,
     note_first_compile,
@@ -276,8 +277,7 @@ def bench_campaign_command(
 
     check_encounter_count(n, low=2)
     check_seed(seed)
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    check_workers(workers, scheduler)
     note_first_compile()
     results = campaign_benchmark(n, seed, workers=workers, scheduler=scheduler,
                                  progress=progress)

@@ -24,6 +24,7 @@ from .common import (
     CliError,
     check_encounter_count,
     check_seed,
+    check_workers,
     checked_profile,
     drop_other_summaries,
     dumps,
@@ -180,8 +181,7 @@ def campaign(
 
     check_encounter_count(n)
     check_seed(seed)
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    check_workers(workers, scheduler)
     if sensor is not None and sensor.lower() not in SENSORS:
         hint = close_key_hint(sensor.lower(), SENSORS, list_known=False)
         raise ConfigError("--sensor", f"unknown profile {sensor!r}{hint} (laser or vision)")
@@ -356,8 +356,7 @@ def sweep(
 
     if not assignments:
         raise ConfigError("--set", "give at least one KEY=V1,V2,... to sweep")
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    check_workers(workers, scheduler)
     grid = {}
     for text in assignments:
         key, values = parse_assignment(text)

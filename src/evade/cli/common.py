@@ -161,6 +161,18 @@ def named_by_set(keys=None):
         raise
 
 
+@contextlib.contextmanager
+def options_named(options: dict[str, str]):
+    """Re-raise a :class:`ConfigError` about a library argument (a key of ``options``)
+    under the command-line option the user typed (its value), with the same reason."""
+    try:
+        yield
+    except ConfigError as error:
+        if error.field in options:
+            raise ConfigError(options[error.field], error.reason) from None
+        raise
+
+
 SUMMARY_FILES = ("aggregates.json", "comparison.json")
 """The summaries that ``evade campaign`` and ``evade compare`` write beside their results."""
 
@@ -177,6 +189,18 @@ def given_on_command_line(ctx, parameter: str) -> bool:
     """Whether the user typed the option behind ``parameter`` (not its default)."""
     # by name: typer may carry its own copy of click, with its own ParameterSource enum
     return getattr(ctx.get_parameter_source(parameter), "name", None) == "COMMANDLINE"
+
+
+def check_workers(workers: int | None, scheduler: str | None = None) -> None:
+    """Raise a :class:`ConfigError` naming the option unless ``--workers`` is None or
+    >= 1 and ``--scheduler`` is None or a Dask scheduler address (checked before any
+    flight, so no progress bar starts first)."""
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", "must be >= 1")
+    from ..campaign.executor import check_scheduler
+
+    with options_named({"scheduler": "--scheduler"}):
+        check_scheduler(scheduler)
 
 
 def check_seed(seed: int, field: str = "--seed") -> None:

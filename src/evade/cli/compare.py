@@ -13,6 +13,7 @@ from .app import app
 from .common import (
     check_encounter_count,
     check_seed,
+    check_workers,
     drop_other_summaries,
     dumps,
     fmt,
@@ -105,8 +106,7 @@ def compare(
 
     check_encounter_count(n)
     check_seed(seed)
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    check_workers(workers, scheduler)
     if resume and overwrite:
         raise ConfigError("--resume", "cannot be combined with --overwrite")
     names = ([s.strip() for s in strategies.split(",") if s.strip()]

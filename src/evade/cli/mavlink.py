@@ -34,7 +34,16 @@ from rich.console import Console
 
 from ..errors import ConfigError
 from .app import app
-from .common import EXIT_INTERRUPTED, dumps, fmt, report, reported, resolve_scenario, safe_name
+from .common import (
+    EXIT_INTERRUPTED,
+    dumps,
+    fmt,
+    options_named,
+    report,
+    reported,
+    resolve_scenario,
+    safe_name,
+)
 
 EXIT_NO_AUTOPILOT = 3
 """``evade mavlink``: the duration ended without a HEARTBEAT from the autopilot."""
@@ -42,6 +51,20 @@ EXIT_NO_AUTOPILOT = 3
 MIN_ORIGIN_ALT_M, MAX_ORIGIN_ALT_M = -1000.0, 20000.0
 """Altitudes of ``--origin`` [m MSL]: the range the companion accepts from the autopilot
 (:data:`evade.mavlink.convert.MIN_ALTITUDE_M`, ``MAX_ALTITUDE_M``)."""
+
+COMPANION_OPTIONS = {
+    "scenario": "--scenario", "authority": "--authority", "miss_limit": "--miss-limit",
+    "state_max_age_s": "--state-max-age", "traffic_max_age_s": "--traffic-max-age",
+    "max_messages": "--max-messages", "max_aircraft": "--max-aircraft",
+    "target_system": "--target-system", "target_component": "--target-component",
+    "system_id": "--system-id", "component_id": "--component-id", "route_source": "--route",
+    "autopilot_action": "--autopilot-action"}
+"""The ``evade mavlink`` option of each :class:`evade.mavlink.CompanionSettings` field
+that it sets (``deadline_s`` is checked in ms, as typed)."""
+
+SITL_OPTIONS = {"scenario": "--scenario", "system_id": "--system-id",
+                "traffic_range_m": "--traffic-range", "telemetry_hz": "--telemetry-hz"}
+"""The ``evade sitl`` option of each :class:`evade.mavlink.SitlSettings` field that it sets."""
 
 _AUTHORITY_HELP = ("companion: evade flies the evasion itself (GUIDED setpoints, then hands "
                    "back to the mission); autopilot: evade only reports COLLISION threats for "
@@ -183,15 +206,19 @@ def mavlink(
 
     check_url(connect)
     check_baud(baud)
-    spec = resolve_scenario(scenario)
-    settings = CompanionSettings(
-        authority=authority, target_system=target_system, target_component=target_component,
-        system_id=system_id, component_id=component_id,
-        deadline_s=None if deadline_ms is None else deadline_ms * 1e-3, miss_limit=miss_limit,
-        state_max_age_s=state_max_age, traffic_max_age_s=traffic_max_age,
-        max_messages=max_messages, max_aircraft=max_aircraft, origin=_origin(origin),
-        route_source=route, autopilot_action=autopilot_action)
-    _mavlink_settings_check(settings, spec, duration)
+    with options_named(COMPANION_OPTIONS):
+        spec = resolve_scenario(scenario)
+        _check_deadline_ms(deadline_ms, float(spec.planner.dt))
+        settings = CompanionSettings(
+            authority=authority, target_system=target_system,
+            target_component=target_component, system_id=system_id,
+            component_id=component_id,
+            deadline_s=None if deadline_ms is None else deadline_ms * 1e-3,
+            miss_limit=miss_limit, state_max_age_s=state_max_age,
+            traffic_max_age_s=traffic_max_age, max_messages=max_messages,
+            max_aircraft=max_aircraft, origin=_origin(origin), route_source=route,
+            autopilot_action=autopilot_action)
+        _mavlink_settings_check(settings, spec, duration)
     folder = out if out is not None else Path("out") / "mavlink" / safe_name(spec.name)
     if folder.exists() and not folder.is_dir():
         raise ConfigError("--out", f"{folder} exists and is not a folder")
@@ -223,6 +250,19 @@ def mavlink(
                "later runs load it from the cache): give a longer --duration")
         _end(EXIT_NO_AUTOPILOT, f"no autopilot answered within --duration {duration:g} s: "
                                 f"{why}")
+
+
+def _check_deadline_ms(deadline_ms: float | None, period_s: float) -> None:
+    """``--deadline-ms`` in the unit typed: a positive number of ms within the period."""
+    if deadline_ms is None:
+        return
+    if not (math.isfinite(deadline_ms) and deadline_ms > 0):
+        raise ConfigError("--deadline-ms", f"must be a positive number of milliseconds, "
+                                           f"got {deadline_ms:g}")
+    if deadline_ms > period_s * 1e3:
+        raise ConfigError("--deadline-ms", f"must not exceed the control period "
+                                           f"({period_s * 1e3:g} ms, the scenario's planner.dt),"
+                                           f" got {deadline_ms:g}")
 
 
 def _mavlink_settings_check(settings, spec, duration) -> None:
@@ -279,13 +319,14 @@ def sitl(
 
     check_url(connect)
     check_baud(baud)
-    spec = resolve_scenario(scenario)
-    settings = SitlSettings(system_id=system_id, wait_for_companion=wait,
-                            traffic_range_m=traffic_range, telemetry_hz=telemetry_hz)
-    given = _origin(origin)
-    if given is not None:
-        settings = replace(settings, origin=given)
-    settings.validated()
+    with options_named(SITL_OPTIONS):
+        spec = resolve_scenario(scenario)
+        settings = SitlSettings(system_id=system_id, wait_for_companion=wait,
+                                traffic_range_m=traffic_range, telemetry_hz=telemetry_hz)
+        given = _origin(origin)
+        if given is not None:
+            settings = replace(settings, origin=given)
+        settings.validated()
     folder = out if out is not None else Path("out") / "sitl" / safe_name(spec.name)
     if folder.exists() and not folder.is_dir():
         raise ConfigError("--out", f"{folder} exists and is not a folder")

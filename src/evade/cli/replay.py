@@ -19,7 +19,16 @@ import typer
 
 from ..errors import ConfigError
 from .app import app
-from .common import CliError, dumps, fmt, note_first_compile, reported, safe_name
+from .common import (
+    CliError,
+    check_workers,
+    dumps,
+    fmt,
+    note_first_compile,
+    options_named,
+    reported,
+    safe_name,
+)
 
 
 def _side_rows(summary: dict):
@@ -112,8 +121,7 @@ def replay(
         raise ConfigError("--strategy", error.reason) from None
     if seed < 0:
         raise ConfigError("--seed", "must be >= 0")
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "must be >= 1")
+    check_workers(workers)
     nmac_v = None if nmac is None else protected_volume(nmac, "--nmac")
     wc_v = None if well_clear is None else protected_volume(well_clear, "--well-clear")
     if not source.exists():
@@ -125,7 +133,7 @@ def replay(
         raise CliError(f"--out: {folder} exists and is not a folder")
     console = Console(stderr=True)
     note_first_compile()
-    try:
+    with options_named(OPTION_OF_ARGUMENT):  # the library names its arguments
         if source.is_dir():
             report = _replay_directory(source, folder, options, seed=seed, workers=workers,
                                        overwrite=overwrite, figures=figures,
@@ -133,11 +141,6 @@ def replay(
         else:
             report = _replay_file(source, folder, options, seed=seed, figures=figures,
                                   console=console)
-    except ConfigError as error:
-        # the library names its arguments; the user typed the options
-        if error.field in OPTION_OF_ARGUMENT:
-            raise ConfigError(OPTION_OF_ARGUMENT[error.field], error.reason) from None
-        raise
     if as_json:
         sys.stdout.write(dumps(report) + "\n")
         sys.stdout.flush()
