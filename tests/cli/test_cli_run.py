@@ -282,7 +282,8 @@ def test_toml_syntax_error_says_toml(tmp_path):
     (["run", "no-such-scenario"], "scenario: unknown scenario 'no-such-scenario'"),
     (["run", "headon"], "scenario: unknown scenario 'headon' (did you mean head-on?); see"),
     (["run", "missing.toml"], "missing.toml: file not found"),
-    (["run", "head-on", "--seed", "-1"], "seed"),
+    (["run", "head-on", "--seed", "-1"], "--seed: must be an integer from 0 to "),
+    (["run", "head-on", "--seed", str(2**63)], "--seed: must be an integer from 0 to "),
     (["run", "head-on", "--set", "planner.horizon=0"], "--set planner.horizon"),
     (["run", "head-on", "--set", "bogeys.3.speed=5"], "--set bogeys.3.speed: index 3"),
     (["run", "head-on", "--set", "nosuch.key=1"], "--set nosuch.key: unknown scenario field"),
@@ -290,7 +291,8 @@ def test_toml_syntax_error_says_toml(tmp_path):
      "--set sensor.range: unknown scenario field (did you mean max_range?)"),
     (["run", "head-on", "--set", "bogeys.0.speed=2,5"], "one value per key in a run"),
     (["run", "head-on", "--set", "sensor.profile=radar"], "--set sensor.profile"),
-    (["run", "head-on", "--set", "planner.horizon"], "--set: expected KEY="),
+    (["run", "head-on", "--set", "planner.horizon"],
+     "--set: expected KEY=VALUE, not 'planner.horizon'"),  # one value: not the sweep's V1,V2
     (["run", "head-on", "--encounter", "5"],
      "--encounter: head-on is not a campaign's results (give its encounters.parquet"),
 ])

@@ -139,6 +139,9 @@ def set_changes(assignments: list[str] | None, where: str) -> dict:
 
     changes: dict = {}
     for text in assignments or ():
+        key, sep, _ = text.partition("=")
+        if not sep or not key.strip():  # the sweep's message would ask for V1,V2,...
+            raise ConfigError("--set", f"expected KEY=VALUE, not {text!r}")
         key, values = parse_assignment(text)
         if len(values) != 1:
             raise ConfigError("--set", f"{key}: one value per key in {where} (evade sweep "

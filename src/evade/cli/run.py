@@ -15,6 +15,7 @@ from .app import app
 from .common import (
     EXIT_BAD_INPUT,
     CliError,
+    check_seed,
     checked_profile,
     dumps,
     fmt,
@@ -94,6 +95,7 @@ def run(
     else:
         spec = resolve_scenario(scenario)
     if seed is not None:
+        check_seed(seed)
         spec = spec.with_changes(seed=seed)
     if profile is not None:
         spec = spec.with_changes(profile=checked_profile(profile))
