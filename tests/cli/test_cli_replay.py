@@ -128,3 +128,14 @@ def test_run_daa_round_trip(tmp_path):
     np.testing.assert_allclose(own.position[:rows], flown, rtol=0, atol=1e-6)
     _one_line_error(runner.invoke(app, ["run", str(scenario), "--daa", str(tmp_path / "x.txt"),
                                         "--out", str(out)]), "--daa")
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**63)])
+def test_a_seed_out_of_range_names_the_option(tmp_path, seed):
+    from evade.traffic.example import EXAMPLE_PATH
+
+    result = runner.invoke(app, ["replay", str(EXAMPLE_PATH), "--seed", seed, "--out",
+                                 str(tmp_path / "r")])
+    assert result.exit_code == 2
+    assert result.stderr.startswith("error: --seed: must be an integer from 0 to "), \
+        result.stderr

@@ -17,8 +17,8 @@ from .common import (
     EXIT_INTERNAL,
     CliError,
     check_encounter_count,
+    check_executor_options,
     check_seed,
-    check_workers,
     dumps,
     fmt,
     note_first_compile,
@@ -277,7 +277,7 @@ def bench_campaign_command(
 
     check_encounter_count(n, low=2)
     check_seed(seed)
-    check_workers(workers, scheduler)
+    check_executor_options(workers, scheduler)
     note_first_compile()
     results = campaign_benchmark(n, seed, workers=workers, scheduler=scheduler,
                                  progress=progress)

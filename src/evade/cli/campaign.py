@@ -23,8 +23,8 @@ from .app import app
 from .common import (
     CliError,
     check_encounter_count,
+    check_executor_options,
     check_seed,
-    check_workers,
     checked_profile,
     drop_other_summaries,
     dumps,
@@ -181,7 +181,7 @@ def campaign(
 
     check_encounter_count(n)
     check_seed(seed)
-    check_workers(workers, scheduler)
+    check_executor_options(workers, scheduler)
     if sensor is not None and sensor.lower() not in SENSORS:
         hint = close_key_hint(sensor.lower(), SENSORS, list_known=False)
         raise ConfigError("--sensor", f"unknown profile {sensor!r}{hint} (laser or vision)")
@@ -356,7 +356,7 @@ def sweep(
 
     if not assignments:
         raise ConfigError("--set", "give at least one KEY=V1,V2,... to sweep")
-    check_workers(workers, scheduler)
+    check_executor_options(workers, scheduler)
     grid = {}
     for text in assignments:
         key, values = parse_assignment(text)

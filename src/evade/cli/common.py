@@ -194,7 +194,7 @@ def given_on_command_line(ctx, parameter: str) -> bool:
     return getattr(ctx.get_parameter_source(parameter), "name", None) == "COMMANDLINE"
 
 
-def check_workers(workers: int | None, scheduler: str | None = None) -> None:
+def check_executor_options(workers: int | None, scheduler: str | None = None) -> None:
     """Raise a :class:`ConfigError` naming the option unless ``--workers`` is None or
     >= 1 and ``--scheduler`` is None or a Dask scheduler address (checked before any
     flight, so no progress bar starts first)."""

@@ -12,8 +12,8 @@ from ..errors import ConfigError
 from .app import app
 from .common import (
     check_encounter_count,
+    check_executor_options,
     check_seed,
-    check_workers,
     drop_other_summaries,
     dumps,
     fmt,
@@ -106,7 +106,7 @@ def compare(
 
     check_encounter_count(n)
     check_seed(seed)
-    check_workers(workers, scheduler)
+    check_executor_options(workers, scheduler)
     if resume and overwrite:
         raise ConfigError("--resume", "cannot be combined with --overwrite")
     names = ([s.strip() for s in strategies.split(",") if s.strip()]

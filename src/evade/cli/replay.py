@@ -21,7 +21,8 @@ from ..errors import ConfigError
 from .app import app
 from .common import (
     CliError,
-    check_workers,
+    check_executor_options,
+    check_seed,
     dumps,
     fmt,
     note_first_compile,
@@ -119,9 +120,8 @@ def replay(
         get_strategy(strategy)
     except ConfigError as error:
         raise ConfigError("--strategy", error.reason) from None
-    if seed < 0:
-        raise ConfigError("--seed", "must be >= 0")
-    check_workers(workers)
+    check_seed(seed)
+    check_executor_options(workers)
     nmac_v = None if nmac is None else protected_volume(nmac, "--nmac")
     wc_v = None if well_clear is None else protected_volume(well_clear, "--well-clear")
     if not source.exists():
